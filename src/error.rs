@@ -48,6 +48,13 @@ pub enum Error {
     },
     /// The physics cannot go on (e.g. inelastic collapse); what was recorded is kept.
     Physics(String),
+    /// A program granlog started (e.g. a benchmark run) failed.
+    Child {
+        /// The command line.
+        command: String,
+        /// What went wrong (its stderr, trimmed).
+        message: String,
+    },
     /// A file is not a (readable) granlog log.
     BadLog {
         /// The file concerned.
@@ -100,6 +107,7 @@ impl fmt::Display for Error {
             Error::Io { path, error } => write!(f, "{}: {error}", path.display()),
             Error::Mcap { path, message } => write!(f, "{}: MCAP error: {message}", path.display()),
             Error::Physics(message) => write!(f, "{message}"),
+            Error::Child { command, message } => write!(f, "`{command}` failed: {message}"),
             Error::BadLog { path, message } => {
                 write!(
                     f,

@@ -3,6 +3,7 @@
 //! Thin: parses arguments, calls the library, renders, and maps the outcome to an exit
 //! code in one place: 0 ok, 1 "differs"/"failed check", 2 error, 130 interrupted.
 
+mod bench;
 mod diff;
 mod info;
 mod render;
@@ -40,6 +41,8 @@ enum Command {
     Render(render::RenderArgs),
     /// Compare two logs: exit 0 equal (within tolerance), 1 different, 2 error.
     Diff(diff::DiffArgs),
+    /// Measure speed, log size and memory (several runs per case, medians).
+    Bench(bench::BenchArgs),
 }
 
 /// How a command ended.
@@ -84,6 +87,7 @@ fn main() -> ExitCode {
         Command::Stats(args) => stats::stats(args),
         Command::Render(args) => render::render(args),
         Command::Diff(args) => diff::diff(args),
+        Command::Bench(args) => bench::bench(args),
     };
     match result {
         Ok(Outcome::Ok) => ExitCode::SUCCESS,

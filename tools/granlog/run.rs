@@ -96,6 +96,9 @@ pub struct RunArgs {
     /// No progress line.
     #[arg(long, short)]
     quiet: bool,
+    /// Print the run's summary as one JSON object (for scripts and `granlog bench`).
+    #[arg(long)]
+    json: bool,
 }
 
 fn law_from_args(args: &RunArgs, current: Law) -> Result<Law> {
@@ -330,7 +333,8 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
             Simulation::resume(&config, &log.display().to_string(), &snap, dissipated)?
         }
     };
-    let progress = Progress::new(!args.quiet && std::io::stderr().is_terminal());
+    let setup = started.elapsed().as_secs_f64();
+    let progress = Progress::new(!args.quiet && !args.json && std::io::stderr().is_terminal());
     let end = if args.no_record {
         sim.run(&mut (progress, ()), &control)?
     } else {
@@ -339,7 +343,11 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
     };
     let wall = started.elapsed().as_secs_f64();
     let log = (!args.no_record).then_some(args.out.as_path());
-    print!("{}", render_summary(&config, &end, wall, log));
+    if args.json {
+        println!("{}", summary_json(&config, &end, setup, wall, log));
+    } else {
+        print!("{}", render_summary(&config, &end, wall, log));
+    }
     match end.stop_reason {
         StopReason::Interrupted => Ok(Outcome::Interrupted),
         StopReason::InelasticCollapse => Err(Error::Physics(format!(
@@ -366,6 +374,42 @@ fn render_bytes(b: u64) -> String {
         10_000_000..=9_999_999_999 => format!("{:.1} MB", b as f64 / 1e6),
         _ => format!("{:.2} GB", b as f64 / 1e9),
     }
+}
+
+/// The summary as JSON: counts, times (setup = placement and first predictions; run = the
+/// event loop with recording and finalizing), log size and peak memory.
+fn summary_json(
+    config: &Config,
+    end: &RunEnd,
+    setup: f64,
+    wall: f64,
+    log: Option<&std::path::Path>,
+) -> String {
+    let run = (wall - setup).max(1e-9);
+    let log_bytes = log.and_then(|p| std::fs::metadata(p).ok()).map(|m| m.len());
+    let rss = peak_rss();
+    serde_json::json!({
+        "n": config.n,
+        "eta": config.eta,
+        "law": config.restitution.name(),
+        "recorded": log.is_some(),
+        "collisions": end.collisions,
+        "events": end.events,
+        "cell_crossings": end.cell_crossings,
+        "invalidated": end.invalidated,
+        "stop_reason": end.stop_reason,
+        "t": end.t,
+        "temperature": end.temperature,
+        "setup_seconds": setup,
+        "run_seconds": run,
+        "collisions_per_second": end.collisions as f64 / run,
+        "events_per_second": end.events as f64 / run,
+        "log_bytes": log_bytes,
+        "bytes_per_collision": log_bytes.map(|b| b as f64 / end.collisions.max(1) as f64),
+        "peak_rss_bytes": rss,
+        "peak_rss_per_disk": rss.map(|b| b as f64 / config.n as f64),
+    })
+    .to_string()
 }
 
 fn render_summary(

@@ -1,0 +1,347 @@
+//! `granlog bench`: the performance benchmark. Every figure is the median of several runs,
+//! each run a separate `granlog run --json` process (so peak memory is that run's own),
+//! unrecorded and recorded runs interleaved so that their ratio is measured under the same
+//! machine load. The event queue alone is measured in-process.
+
+use std::path::PathBuf;
+use std::process::Command;
+use std::time::Instant;
+
+use clap::Args;
+
+use granlog::queue::EventQueue;
+use granlog::rng::Rng;
+use granlog::{Error, Result};
+
+use crate::Outcome;
+
+#[derive(Args)]
+pub struct BenchArgs {
+    /// Only N = 10⁴ and 10⁵ at η = 0.1 (about a minute).
+    #[arg(long)]
+    quick: bool,
+    /// Runs per case and recording mode; medians are reported.
+    #[arg(long, default_value_t = 3)]
+    repeats: usize,
+    /// Only these N (comma separated, e.g. 1e5,1e6); all cases of those sizes run.
+    #[arg(long, value_delimiter = ',', value_parser = parse_count)]
+    sizes: Option<Vec<u64>>,
+    /// Directory for the recorded logs (deleted afterwards); default: the temp directory.
+    #[arg(long, value_name = "DIR")]
+    dir: Option<PathBuf>,
+    /// Also write every run's raw summary here, as JSON.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+    /// Skip the event-queue benchmark.
+    #[arg(long)]
+    no_queue: bool,
+}
+
+fn parse_count(s: &str) -> std::result::Result<u64, String> {
+    let v: f64 = s.parse().map_err(|_| format!("not a number: {s}"))?;
+    if !(v >= 2.0 && v <= 1e9 && v.fract() == 0.0) {
+        return Err(format!("not a disk count: {s}"));
+    }
+    Ok(v as u64)
+}
+
+/// One benchmark case: the step law (the default config's) at N and η, run to `cpp`
+/// collisions per particle from the random initial state.
+struct Case {
+    n: u64,
+    eta: f64,
+    cpp: f64,
+}
+
+const CASES: [Case; 5] = [
+    Case {
+        n: 10_000,
+        eta: 0.1,
+        cpp: 100.0,
+    },
+    Case {
+        n: 100_000,
+        eta: 0.1,
+        cpp: 50.0,
+    },
+    Case {
+        n: 100_000,
+        eta: 0.3,
+        cpp: 50.0,
+    },
+    Case {
+        n: 1_000_000,
+        eta: 0.1,
+        cpp: 10.0,
+    },
+    Case {
+        n: 3_000_000,
+        eta: 0.1,
+        cpp: 4.0,
+    },
+];
+
+impl Case {
+    fn args(&self, log: Option<&std::path::Path>) -> Vec<String> {
+        let mut a: Vec<String> = [
+            "run",
+            "--json",
+            "-q",
+            "--n",
+            &self.n.to_string(),
+            "--eta",
+            &self.eta.to_string(),
+            "--until-cpp",
+            &self.cpp.to_string(),
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        match log {
+            None => a.push("--no-record".into()),
+            Some(p) => {
+                a.extend(["--force".into(), "--out".into()]);
+                a.push(p.display().to_string());
+            }
+        }
+        a
+    }
+
+    fn label(&self) -> String {
+        format!("N = {}, η = {}", pretty_count(self.n), self.eta)
+    }
+}
+
+fn pretty_count(n: u64) -> String {
+    let e = (n as f64).log10().floor() as i32;
+    let m = n as f64 / 10f64.powi(e);
+    if m == 1.0 {
+        format!("10^{e}")
+    } else {
+        format!("{m}·10^{e}")
+    }
+}
+
+/// What one `granlog run --json` reported.
+#[derive(Clone, serde::Deserialize, serde::Serialize)]
+struct RunReport {
+    collisions: u64,
+    events: u64,
+    run_seconds: f64,
+    collisions_per_second: f64,
+    events_per_second: f64,
+    bytes_per_collision: Option<f64>,
+    peak_rss_per_disk: Option<f64>,
+}
+
+fn run_once(case: &Case, log: Option<&std::path::Path>) -> Result<RunReport> {
+    let exe = std::env::current_exe().map_err(|error| Error::Io {
+        path: PathBuf::from("granlog"),
+        error,
+    })?;
+    let args = case.args(log);
+    let out = Command::new(&exe)
+        .args(&args)
+        .output()
+        .map_err(|error| Error::Io {
+            path: exe.clone(),
+            error,
+        })?;
+    if !out.status.success() {
+        return Err(Error::Child {
+            command: format!("granlog {}", args.join(" ")),
+            message: String::from_utf8_lossy(&out.stderr).trim().to_string(),
+        });
+    }
+    serde_json::from_slice(&out.stdout).map_err(|e| Error::Child {
+        command: format!("granlog {}", args.join(" ")),
+        message: format!("no JSON summary on stdout: {e}"),
+    })
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let k = v.len();
+    if k % 2 == 1 {
+        v[k / 2]
+    } else {
+        0.5 * (v[k / 2 - 1] + v[k / 2])
+    }
+}
+
+/// Medians over the repeats of one case.
+struct Row {
+    label: String,
+    unrec_cps: f64,
+    rec_cps: f64,
+    unrec_eps: f64,
+    rec_eps: f64,
+    cost: f64,
+    bytes: f64,
+    rss_unrec: f64,
+    rss_rec: f64,
+}
+
+/// The event queue alone, on the mix the engine makes: the earliest slot is popped and
+/// rescheduled a mean time of 1 later (exponentially distributed), and about one pop in
+/// four (a collision) also reschedules a random other slot (its partner). Returns
+/// millions of operations (pops + reschedules) per second, median of `repeats`.
+fn queue_bench(slots: usize, ops_target: u64, repeats: usize) -> f64 {
+    let mut rates = Vec::new();
+    for r in 0..repeats {
+        let mut rng = Rng::from_seed(7 + r as u64);
+        let mut q = EventQueue::new(slots);
+        let exp = |rng: &mut Rng| -(1.0 - rng.uniform()).ln();
+        for s in 0..slots {
+            q.set(s, exp(&mut rng));
+        }
+        let mut ops = 0u64;
+        let started = Instant::now();
+        while ops < ops_target {
+            let (s, t) = q.peek();
+            q.set(s, t + exp(&mut rng));
+            ops += 2;
+            if rng.next_u64() % 4 == 0 {
+                let p = (rng.next_u64() % slots as u64) as usize;
+                q.set(p, t + exp(&mut rng));
+                ops += 1;
+            }
+        }
+        rates.push(ops as f64 / started.elapsed().as_secs_f64() / 1e6);
+        std::hint::black_box(q.peek());
+    }
+    median(rates)
+}
+
+pub fn bench(args: BenchArgs) -> Result<Outcome> {
+    if args.repeats == 0 {
+        return Err(Error::config("repeats", "--repeats must be at least 1"));
+    }
+    let cases: Vec<&Case> = CASES
+        .iter()
+        .filter(|c| !args.quick || (c.n <= 100_000 && c.eta == 0.1))
+        .filter(|c| args.sizes.as_ref().is_none_or(|s| s.contains(&c.n)))
+        .collect();
+    if cases.is_empty() {
+        return Err(Error::config(
+            "sizes",
+            "no benchmark case has those sizes (they are 1e4, 1e5, 1e6, 3e6)",
+        ));
+    }
+    let dir = args
+        .dir
+        .clone()
+        .unwrap_or_else(std::env::temp_dir)
+        .join(format!("granlog-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|error| Error::Io {
+        path: dir.clone(),
+        error,
+    })?;
+    let log = dir.join("bench.mcap");
+    let result = (|| {
+        let mut rows = Vec::new();
+        let mut raw = Vec::new();
+        for case in &cases {
+            let (mut unrec, mut rec) = (Vec::new(), Vec::new());
+            for r in 0..args.repeats {
+                eprintln!(
+                    "bench: {} to {} cpp, run {}/{}",
+                    case.label(),
+                    case.cpp,
+                    r + 1,
+                    args.repeats
+                );
+                unrec.push(run_once(case, None)?);
+                rec.push(run_once(case, Some(&log))?);
+            }
+            let m = |v: &[RunReport], f: fn(&RunReport) -> f64| median(v.iter().map(f).collect());
+            rows.push(Row {
+                label: case.label(),
+                unrec_cps: m(&unrec, |r| r.collisions_per_second),
+                rec_cps: m(&rec, |r| r.collisions_per_second),
+                unrec_eps: m(&unrec, |r| r.events_per_second),
+                rec_eps: m(&rec, |r| r.events_per_second),
+                // Each recorded run against the unrecorded run just before it.
+                cost: median(
+                    unrec
+                        .iter()
+                        .zip(&rec)
+                        .map(|(u, r)| r.run_seconds / u.run_seconds - 1.0)
+                        .collect(),
+                ),
+                bytes: m(&rec, |r| r.bytes_per_collision.unwrap_or(f64::NAN)),
+                rss_unrec: m(&unrec, |r| r.peak_rss_per_disk.unwrap_or(f64::NAN)),
+                rss_rec: m(&rec, |r| r.peak_rss_per_disk.unwrap_or(f64::NAN)),
+            });
+            raw.push(serde_json::json!({
+                "n": case.n, "eta": case.eta, "cpp": case.cpp,
+                "unrecorded": unrec, "recorded": rec,
+            }));
+        }
+        Ok::<_, Error>((rows, raw))
+    })();
+    let _ = std::fs::remove_dir_all(&dir);
+    let (rows, raw) = result?;
+
+    println!(
+        "granlog {} bench: step law (eps* = 0.6, g* = 0.1), T0 = 1, median of {} runs",
+        env!("CARGO_PKG_VERSION"),
+        args.repeats
+    );
+    println!();
+    println!(
+        "| case | M coll/s unrecorded | M coll/s recorded | recording cost | M events/s unrec / rec | bytes/collision | peak RSS B/disk unrec / rec |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    for r in &rows {
+        println!(
+            "| {} | {:.3} | {:.3} | {:+.1} % | {:.2} / {:.2} | {:.2} | {:.0} / {:.0} |",
+            r.label,
+            r.unrec_cps / 1e6,
+            r.rec_cps / 1e6,
+            100.0 * r.cost,
+            r.unrec_eps / 1e6,
+            r.rec_eps / 1e6,
+            r.bytes,
+            r.rss_unrec,
+            r.rss_rec
+        );
+    }
+    println!();
+    println!("Each run (cost = recorded run time / unrecorded run time − 1, per pair):");
+    for case in &cases {
+        println!(
+            "  granlog {}",
+            case.args(None).join(" ").replace("run --json -q", "run -q")
+        );
+        println!(
+            "  granlog {}",
+            case.args(Some(std::path::Path::new("bench.mcap")))
+                .join(" ")
+                .replace("run --json -q", "run -q")
+        );
+    }
+    let mut queue = Vec::new();
+    if !args.no_queue {
+        println!();
+        for slots in [100_000usize, 1_000_000] {
+            let rate = queue_bench(slots, 20_000_000, args.repeats);
+            println!(
+                "event queue alone, {} slots: {rate:.1} M operations/s (pop + reschedule, 1 in 4 also a partner)",
+                pretty_count(slots as u64)
+            );
+            queue.push(serde_json::json!({"slots": slots, "mops_per_second": rate}));
+        }
+    }
+    if let Some(path) = &args.json {
+        let doc =
+            serde_json::json!({"version": env!("CARGO_PKG_VERSION"), "cases": raw, "queue": queue});
+        std::fs::write(path, serde_json::to_string_pretty(&doc).unwrap()).map_err(|error| {
+            Error::Io {
+                path: path.clone(),
+                error,
+            }
+        })?;
+    }
+    Ok(Outcome::Ok)
+}
