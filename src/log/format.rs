@@ -1,11 +1,16 @@
-//! The log format (version 1): channel names, embedded schemas, the MCAP writer settings
+//! The log format (version 2): channel names, embedded schemas, the MCAP writer settings
 //! that make files byte-identical, and the binary column layouts of `/collisions` and
 //! `/snapshots`, encoded and decoded here and nowhere else. Documented in `schemas/`.
+//!
+//! Layout 2 of both binary channels stores every column byte-shuffled (all first bytes of
+//! the column, then all second bytes, …), and the collision times as differences of
+//! their bit patterns: exponent and high bytes become runs zstd compresses to almost
+//! nothing, and no bit is lost. Layout 1 (plain columns, format version 1) is still read.
 
 use crate::collision::DiskState;
 
 /// Version of the whole log format; bumped with any change to a channel.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 
 /// MCAP header profile.
 pub const PROFILE: &str = "granlog";
@@ -13,10 +18,10 @@ pub const PROFILE: &str = "granlog";
 pub const LIBRARY: &str = concat!("granlog ", env!("CARGO_PKG_VERSION"));
 /// zstd level of the chunks.
 pub const ZSTD_LEVEL: u32 = 3;
-/// Target uncompressed chunk size in bytes.
-pub const CHUNK_SIZE: u64 = 1 << 20;
 /// Collisions per `/collisions` message.
 pub const BATCH_SIZE: usize = 4096;
+/// A chunk is closed after this many `/collisions` messages (and after every snapshot).
+pub const CHUNK_BATCHES: usize = 8;
 
 /// Topic of the run metadata channel.
 pub const TOPIC_RUN: &str = "/run";
@@ -44,14 +49,16 @@ pub const ENERGY_SCHEMA: (&str, &str) = (
 );
 /// Schema name and text of `/collisions`.
 pub const COLLISION_SCHEMA: (&str, &str) = (
-    "granlog.CollisionBatch.v1",
-    include_str!("../../schemas/granlog.CollisionBatch.v1.json"),
+    "granlog.CollisionBatch.v2",
+    include_str!("../../schemas/granlog.CollisionBatch.v2.json"),
 );
 /// Schema name and text of `/snapshots`.
 pub const SNAPSHOT_SCHEMA: (&str, &str) = (
-    "granlog.Snapshot.v1",
-    include_str!("../../schemas/granlog.Snapshot.v1.json"),
+    "granlog.Snapshot.v2",
+    include_str!("../../schemas/granlog.Snapshot.v2.json"),
 );
+/// Binary layout version written into every `/collisions` and `/snapshots` message.
+const LAYOUT: u32 = 2;
 
 /// Units of the recorded quantities.
 pub const UNITS: [(&str, &str); 5] = [
@@ -120,6 +127,18 @@ const COLLISION_HEADER: usize = 16;
 const SNAPSHOT_HEADER: usize = 32;
 
 impl CollisionBatch {
+    /// An empty batch with room for `n` records.
+    pub fn with_capacity(n: usize) -> Self {
+        CollisionBatch {
+            first_index: 0,
+            t: Vec::with_capacity(n),
+            i: Vec::with_capacity(n),
+            j: Vec::with_capacity(n),
+            g: Vec::with_capacity(n),
+            eps: Vec::with_capacity(n),
+        }
+    }
+
     /// Number of records.
     pub fn len(&self) -> usize {
         self.t.len()
@@ -161,28 +180,34 @@ impl CollisionBatch {
         self.eps.clear();
     }
 
-    /// Encodes into `out` (cleared first), per `schemas/granlog.CollisionBatch.v1.json`.
+    /// Encodes into `out` (cleared first), per `schemas/granlog.CollisionBatch.v2.json`:
+    /// the times as bit-pattern differences (the first one as is), every column
+    /// byte-shuffled.
     pub fn encode(&self, out: &mut Vec<u8>) {
         let n = self.len();
         out.clear();
         out.reserve(COLLISION_HEADER + n * 32);
-        out.extend_from_slice(&1u32.to_le_bytes());
+        out.extend_from_slice(&LAYOUT.to_le_bytes());
         out.extend_from_slice(&(n as u32).to_le_bytes());
         out.extend_from_slice(&self.first_index.to_le_bytes());
-        put_f64(out, &self.t);
-        put_u32(out, &self.i);
-        put_u32(out, &self.j);
-        put_f64(out, &self.g);
-        put_f64(out, &self.eps);
+        let bits = |k: usize| self.t[k].to_bits();
+        put_planes(out, n, |k| {
+            let prev = if k == 0 { 0 } else { bits(k - 1) };
+            bits(k).wrapping_sub(prev).to_le_bytes()
+        });
+        put_planes(out, n, |k| self.i[k].to_le_bytes());
+        put_planes(out, n, |k| self.j[k].to_le_bytes());
+        put_planes(out, n, |k| self.g[k].to_le_bytes());
+        put_planes(out, n, |k| self.eps[k].to_le_bytes());
     }
 
-    /// Checks a message's header and length: (first run index, record count).
-    fn header(data: &[u8]) -> Result<(u64, usize), String> {
+    /// Checks a message's header and length: (layout, first run index, record count).
+    fn header(data: &[u8]) -> Result<(u32, u64, usize), String> {
         let mut r = Cursor::new(data);
         let version = r.u32()?;
-        if version != 1 {
+        if version != 1 && version != 2 {
             return Err(format!(
-                "collision batch layout version {version}, expected 1"
+                "collision batch layout version {version}, expected 1 or 2"
             ));
         }
         let n = r.u32()? as usize;
@@ -194,34 +219,62 @@ impl CollisionBatch {
                 data.len()
             ));
         }
-        Ok((first_index, n))
+        Ok((version, first_index, n))
     }
 
-    /// Reads only what a summary needs, without copying the columns.
+    /// The time column of a checked message.
+    fn times(version: u32, data: &[u8], n: usize) -> Vec<f64> {
+        let col = &data[COLLISION_HEADER..COLLISION_HEADER + 8 * n];
+        if version == 1 {
+            return plain(col).map(f64::from_le_bytes).collect();
+        }
+        let mut bits = 0u64;
+        get_planes(col, n)
+            .map(|d| {
+                bits = bits.wrapping_add(u64::from_le_bytes(d));
+                f64::from_bits(bits)
+            })
+            .collect()
+    }
+
+    /// Reads only what a summary needs, without decoding the other columns.
     pub fn peek(data: &[u8]) -> Result<BatchHeader, String> {
-        let (first_index, count) = Self::header(data)?;
-        let t = |k: usize| {
-            let at = COLLISION_HEADER + 8 * k;
-            f64::from_le_bytes(data[at..at + 8].try_into().unwrap())
-        };
+        let (version, first_index, count) = Self::header(data)?;
+        let t = Self::times(version, data, count);
         Ok(BatchHeader {
             first_index,
             count,
-            span: (count > 0).then(|| (t(0), t(count - 1))),
+            span: (count > 0).then(|| (t[0], t[count - 1])),
         })
     }
 
-    /// Decodes a message; `Err` says what is wrong, never panics.
+    /// Decodes a message (layout 1 or 2); `Err` says what is wrong, never panics.
     pub fn decode(data: &[u8]) -> Result<Self, String> {
-        let (first_index, n) = Self::header(data)?;
-        let mut r = Cursor::new(&data[COLLISION_HEADER..]);
-        Ok(CollisionBatch {
-            first_index,
-            t: r.f64s(n)?,
-            i: r.u32s(n)?,
-            j: r.u32s(n)?,
-            g: r.f64s(n)?,
-            eps: r.f64s(n)?,
+        let (version, first_index, n) = Self::header(data)?;
+        let t = Self::times(version, data, n);
+        let col = |k: usize, width: usize| {
+            let at = COLLISION_HEADER + 8 * n + k;
+            &data[at..at + width * n]
+        };
+        let (ci, cj, cg, ce) = (col(0, 4), col(4 * n, 4), col(8 * n, 8), col(16 * n, 8));
+        Ok(if version == 1 {
+            CollisionBatch {
+                first_index,
+                t,
+                i: plain(ci).map(u32::from_le_bytes).collect(),
+                j: plain(cj).map(u32::from_le_bytes).collect(),
+                g: plain(cg).map(f64::from_le_bytes).collect(),
+                eps: plain(ce).map(f64::from_le_bytes).collect(),
+            }
+        } else {
+            CollisionBatch {
+                first_index,
+                t,
+                i: get_planes(ci, n).map(u32::from_le_bytes).collect(),
+                j: get_planes(cj, n).map(u32::from_le_bytes).collect(),
+                g: get_planes(cg, n).map(f64::from_le_bytes).collect(),
+                eps: get_planes(ce, n).map(f64::from_le_bytes).collect(),
+            }
         })
     }
 }
@@ -295,12 +348,13 @@ impl Snapshot {
             .collect()
     }
 
-    /// Encodes into `out` (cleared first), per `schemas/granlog.Snapshot.v1.json`.
+    /// Encodes into `out` (cleared first), per `schemas/granlog.Snapshot.v2.json`: every
+    /// column byte-shuffled.
     pub fn encode(&self, out: &mut Vec<u8>) {
         let n = self.vx.len();
         out.clear();
         out.reserve(SNAPSHOT_HEADER + n * 60);
-        out.extend_from_slice(&1u32.to_le_bytes());
+        out.extend_from_slice(&LAYOUT.to_le_bytes());
         out.extend_from_slice(&(n as u32).to_le_bytes());
         out.extend_from_slice(&self.collisions.to_le_bytes());
         out.extend_from_slice(&self.time.to_le_bytes());
@@ -314,55 +368,88 @@ impl Snapshot {
             &self.y_ref,
             &self.t_ref,
         ] {
-            put_f64(out, col);
+            put_planes(out, n, |k| col[k].to_le_bytes());
         }
-        put_u32(out, &self.n_coll);
+        put_planes(out, n, |k| self.n_coll[k].to_le_bytes());
     }
 
-    /// Decodes a message; `Err` says what is wrong, never panics.
+    /// Decodes a message (layout 1 or 2); `Err` says what is wrong, never panics.
     pub fn decode(data: &[u8]) -> Result<Self, String> {
         let mut r = Cursor::new(data);
         let version = r.u32()?;
-        if version != 1 {
-            return Err(format!("snapshot layout version {version}, expected 1"));
+        if version != 1 && version != 2 {
+            return Err(format!(
+                "snapshot layout version {version}, expected 1 or 2"
+            ));
         }
         let n = r.u32()? as usize;
         let collisions = r.u64()?;
         let time = r.f64()?;
         let index = r.u64()?;
-        let expected = SNAPSHOT_HEADER + n * 60;
-        if data.len() != expected {
+        let expected = n
+            .checked_mul(60)
+            .and_then(|b| b.checked_add(SNAPSHOT_HEADER));
+        if Some(data.len()) != expected {
             return Err(format!(
-                "snapshot of {n} disks is {} bytes, expected {expected}",
-                data.len()
+                "snapshot of {n} disks is {} bytes, expected {}",
+                data.len(),
+                SNAPSHOT_HEADER as u128 + 60 * n as u128
             ));
         }
+        let mut f64s = || -> Result<Vec<f64>, String> {
+            let col = r.take(8 * n)?;
+            Ok(if version == 1 {
+                plain(col).map(f64::from_le_bytes).collect()
+            } else {
+                get_planes(col, n).map(f64::from_le_bytes).collect()
+            })
+        };
+        let (x, y, vx, vy) = (f64s()?, f64s()?, f64s()?, f64s()?);
+        let (x_ref, y_ref, t_ref) = (f64s()?, f64s()?, f64s()?);
+        let col = r.take(4 * n)?;
+        let n_coll = if version == 1 {
+            plain(col).map(u32::from_le_bytes).collect()
+        } else {
+            get_planes(col, n).map(u32::from_le_bytes).collect()
+        };
         Ok(Snapshot {
             index,
             time,
             collisions,
-            x: r.f64s(n)?,
-            y: r.f64s(n)?,
-            vx: r.f64s(n)?,
-            vy: r.f64s(n)?,
-            x_ref: r.f64s(n)?,
-            y_ref: r.f64s(n)?,
-            t_ref: r.f64s(n)?,
-            n_coll: r.u32s(n)?,
+            x,
+            y,
+            vx,
+            vy,
+            x_ref,
+            y_ref,
+            t_ref,
+            n_coll,
         })
     }
 }
 
-fn put_f64(out: &mut Vec<u8>, col: &[f64]) {
-    for v in col {
-        out.extend_from_slice(&v.to_le_bytes());
+/// Appends `n` values of `W` little-endian bytes each, byte-shuffled: byte 0 of every
+/// value, then byte 1 of every value, and so on.
+fn put_planes<const W: usize>(out: &mut Vec<u8>, n: usize, value: impl Fn(usize) -> [u8; W]) {
+    let start = out.len();
+    out.resize(start + W * n, 0);
+    let planes = &mut out[start..];
+    for k in 0..n {
+        for (p, b) in value(k).into_iter().enumerate() {
+            planes[p * n + k] = b;
+        }
     }
 }
 
-fn put_u32(out: &mut Vec<u8>, col: &[u32]) {
-    for v in col {
-        out.extend_from_slice(&v.to_le_bytes());
-    }
+/// The `n` values of `W` bytes each in byte-shuffled `planes` (exactly `W · n` bytes).
+fn get_planes<const W: usize>(planes: &[u8], n: usize) -> impl Iterator<Item = [u8; W]> + '_ {
+    debug_assert_eq!(planes.len(), W * n);
+    (0..n).map(move |k| std::array::from_fn(|p| planes[p * n + k]))
+}
+
+/// The values of `W` bytes each stored one after the other in `col` (layout 1).
+fn plain<const W: usize>(col: &[u8]) -> impl Iterator<Item = [u8; W]> + '_ {
+    col.chunks_exact(W).map(|b| b.try_into().unwrap())
 }
 
 /// Bounds-checked little-endian reader.
@@ -394,22 +481,6 @@ impl<'a> Cursor<'a> {
 
     fn f64(&mut self) -> Result<f64, String> {
         Ok(f64::from_le_bytes(self.take(8)?.try_into().unwrap()))
-    }
-
-    fn f64s(&mut self, n: usize) -> Result<Vec<f64>, String> {
-        let bytes = self.take(n * 8)?;
-        Ok(bytes
-            .chunks_exact(8)
-            .map(|b| f64::from_le_bytes(b.try_into().unwrap()))
-            .collect())
-    }
-
-    fn u32s(&mut self, n: usize) -> Result<Vec<u32>, String> {
-        let bytes = self.take(n * 4)?;
-        Ok(bytes
-            .chunks_exact(4)
-            .map(|b| u32::from_le_bytes(b.try_into().unwrap()))
-            .collect())
     }
 }
 
@@ -457,6 +528,61 @@ mod tests {
     }
 
     #[test]
+    fn collision_times_round_trip_bit_for_bit_in_any_order() {
+        let mut b = CollisionBatch::default();
+        for (k, t) in [3.5, 1e-300, 0.0, -0.0, f64::MAX, 2.0, f64::NAN, 7.25]
+            .into_iter()
+            .enumerate()
+        {
+            b.push(CollisionRecord {
+                t,
+                i: u32::MAX - k as u32,
+                j: k as u32,
+                g: t,
+                eps: 1.0,
+            });
+        }
+        let mut buf = Vec::new();
+        b.encode(&mut buf);
+        let back = CollisionBatch::decode(&buf).unwrap();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&back.t), bits(&b.t));
+        assert_eq!(bits(&back.g), bits(&b.g));
+        assert_eq!((back.i, back.j), (b.i, b.j));
+    }
+
+    #[test]
+    fn layout_1_is_still_read() {
+        // A layout-1 batch of two records, written column after column, plain.
+        let mut v1 = Vec::new();
+        v1.extend_from_slice(&1u32.to_le_bytes());
+        v1.extend_from_slice(&2u32.to_le_bytes());
+        v1.extend_from_slice(&10u64.to_le_bytes());
+        for t in [0.5f64, 0.75] {
+            v1.extend_from_slice(&t.to_le_bytes());
+        }
+        for id in [1u32, 2, 3, 4] {
+            v1.extend_from_slice(&id.to_le_bytes());
+        }
+        for x in [1.5f64, 2.5, 0.6, 1.0] {
+            v1.extend_from_slice(&x.to_le_bytes());
+        }
+        let b = CollisionBatch::decode(&v1).unwrap();
+        assert_eq!(b.first_index, 10);
+        assert_eq!(
+            b.get(1),
+            CollisionRecord {
+                t: 0.75,
+                i: 2,
+                j: 4,
+                g: 2.5,
+                eps: 1.0
+            }
+        );
+        assert_eq!(CollisionBatch::peek(&v1).unwrap().span, Some((0.5, 0.75)));
+    }
+
+    #[test]
     fn snapshot_round_trip() {
         let n = 3;
         let col = |s: f64| (0..n).map(|k| s + k as f64).collect::<Vec<_>>();
@@ -476,7 +602,21 @@ mod tests {
         let mut buf = Vec::new();
         s.encode(&mut buf);
         assert_eq!(Snapshot::decode(&buf).unwrap(), s);
-        assert!(Snapshot::decode(&buf[..buf.len() - 1]).is_err());
+        for cut in 0..buf.len() {
+            assert!(Snapshot::decode(&buf[..cut]).is_err());
+        }
+        // Layout 1: the same header, the columns plain.
+        let mut v1 = buf[..32].to_vec();
+        v1[0] = 1;
+        for col in [&s.x, &s.y, &s.vx, &s.vy, &s.x_ref, &s.y_ref, &s.t_ref] {
+            for v in col.iter() {
+                v1.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        for c in &s.n_coll {
+            v1.extend_from_slice(&c.to_le_bytes());
+        }
+        assert_eq!(Snapshot::decode(&v1).unwrap(), s);
     }
 
     #[test]

@@ -1,15 +1,21 @@
 //! The MCAP recorder: an [`Observer`] that writes the run into one `.mcap` file.
 //!
-//! Every setting that reaches the bytes is fixed ([`super::format`]): zstd level, one
-//! compression thread, chunk size, the `library` string; message log times are simulated
-//! times. The same config, seed and version therefore give the same file. Chunks are also
-//! closed at every snapshot, so a killed run loses at most what followed the last one
-//! (or one chunk, whichever is less).
+//! The event loop only fills collision batches and copies snapshots; encoding, zstd
+//! compression and file writes happen on a second thread ([`LogWriter`]), fed through a
+//! bounded channel in event order. Every setting that reaches the bytes is fixed
+//! ([`super::format`]): zstd level, one compression thread, the `library` string; message
+//! log times are simulated times; chunks are closed after every [`CHUNK_BATCHES`]
+//! collision batches and after every snapshot, i.e. by simulated events, never by the
+//! clock. The same config, seed and version therefore give the same file whatever the
+//! thread timing. A killed run loses at most the unclosed chunk and the batches in
+//! flight (see [`MAX_UNCLOSED_COLLISIONS`]).
 
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+use std::thread::JoinHandle;
 
 use mcap::records::{MessageHeader, Metadata};
 
@@ -18,15 +24,173 @@ use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::observer::{CollisionEvent, Derived, EnergySample, Observer, RunEnd, StateView};
 
-/// Writes one log.
+/// Batches the channel between the event loop and the writer thread holds.
+const IN_FLIGHT: usize = 4;
+
+/// Upper bound on the collisions a SIGKILL or crash can cost: the unclosed chunk, the
+/// batches in the channel and the one being filled, and the one being written.
+pub const MAX_UNCLOSED_COLLISIONS: usize = (CHUNK_BATCHES + IN_FLIGHT + 2) * BATCH_SIZE;
+
+/// What the event loop sends to the writer thread.
+enum Message {
+    Start {
+        config: Box<Config>,
+        derived: Box<Derived>,
+    },
+    Collisions(CollisionBatch),
+    Sample(EnergySample),
+    Snapshot(Box<Snapshot>),
+    Finish(Box<RunEnd>),
+}
+
+/// Records one run into one log: the [`Observer`] side, on the event loop's thread.
 pub struct Recorder {
     path: PathBuf,
-    /// `None` once finished.
-    writer: Option<mcap::Writer<BufWriter<File>>>,
-    channels: Channels,
+    /// `None` once finished or failed.
+    to_writer: Option<SyncSender<Message>>,
+    /// Emptied batches coming back for reuse.
+    free: Receiver<CollisionBatch>,
+    thread: Option<JoinHandle<Result<()>>>,
     batch: CollisionBatch,
+    collisions: u64,
+}
+
+impl Recorder {
+    /// Creates the file and starts its writer thread. Without `force` an existing file is
+    /// refused (and never touched).
+    pub fn create(path: &Path, force: bool) -> Result<Self> {
+        let writer = LogWriter::create(path, force)?;
+        let (to_writer, from_recorder) = sync_channel(IN_FLIGHT);
+        let (give_back, free) = sync_channel(IN_FLIGHT + 2);
+        let thread = std::thread::Builder::new()
+            .name("granlog-writer".into())
+            .spawn(move || writer.serve(from_recorder, give_back))
+            .map_err(|error| Error::Io {
+                path: path.to_path_buf(),
+                error,
+            })?;
+        Ok(Recorder {
+            path: path.to_path_buf(),
+            to_writer: Some(to_writer),
+            free,
+            thread: Some(thread),
+            batch: CollisionBatch::with_capacity(BATCH_SIZE),
+            collisions: 0,
+        })
+    }
+
+    /// The writer thread's result, once it has stopped.
+    fn join(&mut self) -> Result<()> {
+        self.to_writer = None;
+        match self.thread.take() {
+            Some(t) => t
+                .join()
+                .unwrap_or_else(|_| Err(Error::bad_log(&self.path, "the writer thread panicked"))),
+            None => Err(Error::bad_log(
+                &self.path,
+                "the recorder already stopped after an error",
+            )),
+        }
+    }
+
+    fn send(&mut self, message: Message) -> Result<()> {
+        let sent = match &self.to_writer {
+            Some(tx) => tx.send(message).is_ok(),
+            None => false,
+        };
+        if sent {
+            Ok(())
+        } else {
+            // The writer stopped: its error says why.
+            self.join()?;
+            Err(Error::bad_log(
+                &self.path,
+                "the writer thread stopped early",
+            ))
+        }
+    }
+
+    fn send_batch(&mut self) -> Result<()> {
+        if self.batch.is_empty() {
+            return Ok(());
+        }
+        let mut next = self
+            .free
+            .try_recv()
+            .unwrap_or_else(|_| CollisionBatch::with_capacity(BATCH_SIZE));
+        self.collisions += self.batch.len() as u64;
+        next.clear(self.collisions);
+        let full = std::mem::replace(&mut self.batch, next);
+        self.send(Message::Collisions(full))
+    }
+}
+
+impl Drop for Recorder {
+    /// Without [`Observer::finish`] (a panic in the run) the writer closes its chunk and
+    /// stops: the file holds everything sent, unfinalized (`granlog recover` mends it).
+    fn drop(&mut self) {
+        self.to_writer = None;
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Observer for Recorder {
+    fn start(&mut self, config: &Config, derived: &Derived, state: &StateView) -> Result<()> {
+        // A resumed run's records continue the run's numbering.
+        self.collisions = state.collisions;
+        self.batch.clear(state.collisions);
+        self.send(Message::Start {
+            config: Box::new(config.clone()),
+            derived: Box::new(derived.clone()),
+        })
+    }
+
+    #[inline]
+    fn collision(&mut self, e: &CollisionEvent) -> Result<()> {
+        self.batch.push(CollisionRecord {
+            t: e.t,
+            i: e.i,
+            j: e.j,
+            g: e.g,
+            eps: e.eps,
+        });
+        if self.batch.len() >= BATCH_SIZE {
+            self.send_batch()?;
+        }
+        Ok(())
+    }
+
+    fn sample(&mut self, s: &EnergySample) -> Result<()> {
+        self.send(Message::Sample(s.clone()))
+    }
+
+    fn snapshot(&mut self, index: u64, state: &StateView) -> Result<()> {
+        // Every collision before the snapshot is in the file before it.
+        self.send_batch()?;
+        self.send(Message::Snapshot(Box::new(Snapshot::from_state(
+            index, state,
+        ))))
+    }
+
+    fn finish(&mut self, end: &RunEnd) -> Result<()> {
+        self.send_batch()?;
+        self.send(Message::Finish(Box::new(end.clone())))?;
+        self.join()
+    }
+}
+
+/// The writer thread's side: owns the MCAP writer and the file.
+struct LogWriter {
+    path: PathBuf,
+    writer: mcap::Writer<BufWriter<File>>,
+    /// The same file, for syncing it to the disk.
+    file: File,
+    channels: Channels,
     buf: Vec<u8>,
-    collisions_written: u64,
+    /// Collision batches in the open chunk.
+    batches_in_chunk: usize,
 }
 
 #[derive(Clone, Copy)]
@@ -37,9 +201,8 @@ struct Channels {
     snapshots: u16,
 }
 
-impl Recorder {
-    /// Creates the file. Without `force` an existing file is refused (and never touched).
-    pub fn create(path: &Path, force: bool) -> Result<Self> {
+impl LogWriter {
+    fn create(path: &Path, force: bool) -> Result<Self> {
         let io = |error| Error::Io {
             path: path.to_path_buf(),
             error,
@@ -62,13 +225,15 @@ impl Recorder {
             path: path.to_path_buf(),
             message: e.to_string(),
         };
+        let sync_handle = file.try_clone().map_err(io)?;
         let mut writer = mcap::WriteOptions::new()
             .profile(PROFILE)
             .library(LIBRARY)
             .compression(Some(mcap::Compression::Zstd))
             .compression_level(ZSTD_LEVEL)
             .compression_threads(0)
-            .chunk_size(Some(CHUNK_SIZE))
+            // Chunks are closed by the writer itself, by events (see `serve`).
+            .chunk_size(None)
             .create(BufWriter::with_capacity(1 << 20, file))
             .map_err(mcap_err)?;
         let none = BTreeMap::new();
@@ -95,14 +260,54 @@ impl Recorder {
             })
         })()
         .map_err(mcap_err)?;
-        Ok(Recorder {
+        Ok(LogWriter {
             path: path.to_path_buf(),
-            writer: Some(writer),
+            writer,
+            file: sync_handle,
             channels,
-            batch: CollisionBatch::default(),
             buf: Vec::with_capacity(BATCH_SIZE * 32 + 16),
-            collisions_written: 0,
+            batches_in_chunk: 0,
         })
+    }
+
+    /// Writes the messages in the order they come until `Finish`, or until the
+    /// recorder is dropped (then the open chunk is closed and the file left unfinalized).
+    /// Emptied batches go back through `give_back`. The first error ends the thread.
+    fn serve(
+        mut self,
+        messages: Receiver<Message>,
+        give_back: SyncSender<CollisionBatch>,
+    ) -> Result<()> {
+        for message in messages {
+            match message {
+                Message::Start { config, derived } => self.write_start(&config, &derived)?,
+                Message::Collisions(batch) => {
+                    self.write_batch(&batch)?;
+                    let _ = give_back.try_send(batch);
+                    self.batches_in_chunk += 1;
+                    if self.batches_in_chunk >= CHUNK_BATCHES {
+                        self.close_chunk()?;
+                    }
+                }
+                Message::Sample(s) => self.write_json(self.channels.energy, s.t, &s)?,
+                Message::Snapshot(snap) => {
+                    let mut buf = std::mem::take(&mut self.buf);
+                    snap.encode(&mut buf);
+                    let t = log_time(snap.time);
+                    let written = self.write(self.channels.snapshots, t, t, &buf);
+                    self.buf = buf;
+                    written?;
+                    // What is recorded so far survives a kill; and on the disk too.
+                    self.close_chunk()?;
+                    self.file.sync_data().map_err(|error| Error::Io {
+                        path: self.path.clone(),
+                        error,
+                    })?;
+                }
+                Message::Finish(end) => return self.finish(&end),
+            }
+        }
+        self.close_chunk()
     }
 
     fn mcap_err(&self, e: mcap::McapError) -> Error {
@@ -112,13 +317,6 @@ impl Recorder {
         }
     }
 
-    fn writer(&mut self) -> Result<&mut mcap::Writer<BufWriter<File>>> {
-        let path = &self.path;
-        self.writer
-            .as_mut()
-            .ok_or_else(|| Error::bad_log(path, "the recorder was already finished"))
-    }
-
     fn write(&mut self, channel: u16, log_time: u64, publish_time: u64, data: &[u8]) -> Result<()> {
         let header = MessageHeader {
             channel_id: channel,
@@ -126,7 +324,7 @@ impl Recorder {
             log_time,
             publish_time,
         };
-        let result = self.writer()?.write_to_known_channel(&header, data);
+        let result = self.writer.write_to_known_channel(&header, data);
         result.map_err(|e| self.mcap_err(e))
     }
 
@@ -135,20 +333,21 @@ impl Recorder {
         self.write(channel, log_time(t), log_time(t), &text)
     }
 
-    fn flush_batch(&mut self) -> Result<()> {
-        if self.batch.is_empty() {
-            return Ok(());
-        }
+    fn write_batch(&mut self, batch: &CollisionBatch) -> Result<()> {
         let mut buf = std::mem::take(&mut self.buf);
-        self.batch.encode(&mut buf);
-        let first = log_time(self.batch.t[0]);
-        let last = log_time(*self.batch.t.last().unwrap());
+        batch.encode(&mut buf);
+        let first = log_time(batch.t[0]);
+        let last = log_time(*batch.t.last().unwrap());
         let written = self.write(self.channels.collisions, first, last, &buf);
         self.buf = buf;
-        written?;
-        self.collisions_written += self.batch.len() as u64;
-        self.batch.clear(self.collisions_written);
-        Ok(())
+        written
+    }
+
+    /// Closes the open chunk and hands the bytes to the operating system.
+    fn close_chunk(&mut self) -> Result<()> {
+        self.batches_in_chunk = 0;
+        let result = self.writer.flush();
+        result.map_err(|e| self.mcap_err(e))
     }
 }
 
@@ -171,11 +370,8 @@ struct EndMessage<'a> {
     end: &'a RunEnd,
 }
 
-impl Observer for Recorder {
-    fn start(&mut self, config: &Config, derived: &Derived, state: &StateView) -> Result<()> {
-        // A resumed run's records continue the run's numbering.
-        self.collisions_written = state.collisions;
-        self.batch.clear(state.collisions);
+impl LogWriter {
+    fn write_start(&mut self, config: &Config, derived: &Derived) -> Result<()> {
         let start = StartMessage {
             r#type: "start",
             format_version: FORMAT_VERSION,
@@ -201,7 +397,7 @@ impl Observer for Recorder {
             serde_json::to_string(&start.units).expect("units serialise"),
         );
         metadata.insert("rng".into(), crate::rng::RNG_NAME.into());
-        let result = self.writer()?.write_metadata(&Metadata {
+        let result = self.writer.write_metadata(&Metadata {
             name: METADATA_NAME.into(),
             metadata,
         });
@@ -209,44 +405,11 @@ impl Observer for Recorder {
         self.write_json(self.channels.run, 0.0, &start)
     }
 
-    #[inline]
-    fn collision(&mut self, e: &CollisionEvent) -> Result<()> {
-        self.batch.push(CollisionRecord {
-            t: e.t,
-            i: e.i,
-            j: e.j,
-            g: e.g,
-            eps: e.eps,
-        });
-        if self.batch.len() >= BATCH_SIZE {
-            self.flush_batch()?;
-        }
-        Ok(())
-    }
-
-    fn sample(&mut self, s: &EnergySample) -> Result<()> {
-        self.write_json(self.channels.energy, s.t, s)
-    }
-
-    fn snapshot(&mut self, index: u64, state: &StateView) -> Result<()> {
-        // Every collision before the snapshot is in the file before it.
-        self.flush_batch()?;
-        let snap = Snapshot::from_state(index, state);
-        let mut buf = Vec::new();
-        snap.encode(&mut buf);
-        let t = log_time(snap.time);
-        self.write(self.channels.snapshots, t, t, &buf)?;
-        // Close the chunk: what is recorded so far survives a kill.
-        let result = self.writer()?.flush();
-        result.map_err(|e| self.mcap_err(e))
-    }
-
-    fn finish(&mut self, end: &RunEnd) -> Result<()> {
-        self.flush_batch()?;
+    fn finish(mut self, end: &RunEnd) -> Result<()> {
         self.write_json(self.channels.run, end.t, &EndMessage { r#type: "end", end })?;
-        let mut writer = self.writer.take().expect("checked by writer()");
-        writer.finish().map_err(|e| self.mcap_err(e))?;
-        let mut file = writer.into_inner();
+        let result = self.writer.finish();
+        result.map_err(|e| self.mcap_err(e))?;
+        let mut file = self.writer.into_inner();
         std::io::Write::flush(&mut file)
             .and_then(|_| file.get_ref().sync_all())
             .map_err(|error| Error::Io {

@@ -39,7 +39,7 @@ pub struct BenchArgs {
 
 fn parse_count(s: &str) -> std::result::Result<u64, String> {
     let v: f64 = s.parse().map_err(|_| format!("not a number: {s}"))?;
-    if !(v >= 2.0 && v <= 1e9 && v.fract() == 0.0) {
+    if !((2.0..=1e9).contains(&v) && v.fract() == 0.0) {
         return Err(format!("not a disk count: {s}"));
     }
     Ok(v as u64)

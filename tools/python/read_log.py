@@ -26,8 +26,17 @@ def decode_columns(layout, data):
     columns = {}
     for col in layout["columns"]:
         dtype = np.dtype(col["dtype"])
-        columns[col["name"]] = np.frombuffer(data, dtype, count, offset)
-        offset += count * dtype.itemsize
+        size = dtype.itemsize
+        if col.get("shuffle"):
+            planes = np.frombuffer(data, np.uint8, count * size, offset)
+            values = planes.reshape(size, count).T.copy().view(dtype).reshape(count)
+        else:
+            values = np.frombuffer(data, dtype, count, offset)
+        if col.get("delta") == "bits":
+            bits = values.view(np.dtype(col["stored_dtype"]))
+            values = np.cumsum(bits, dtype=np.uint64).view(dtype)
+        columns[col["name"]] = values
+        offset += count * size
     if offset != len(data):
         raise ValueError(f"{layout['name']}: {len(data)} bytes, layout says {offset}")
     return header, columns
