@@ -1,14 +1,154 @@
 //! The event queue: one slot per disk plus a few for scheduled events, each holding the
 //! time of that slot's next event, ordered by (time, slot). It knows nothing of physics.
 //!
-//! Implemented as a complete binary tournament tree over the slots (as DynamO's CBT):
-//! every internal node holds the winner (time and slot) of its subtree, so the earliest
-//! event is at the root, and changing one slot's time replays the matches on its path to
-//! the root, O(log N). "Invalidating" a slot is setting its time to +∞.
+//! [`EventQueue`] is an 8-ary min-tree laid out by cache lines: the leaves are the slots'
+//! times, eight to a 64-byte line, and each level above holds the minimum of each line
+//! of the level below, up to one root. Changing a slot's time recomputes one line's
+//! minimum per level and stops as soon as a minimum is unchanged (usually at once when
+//! a non-earliest slot is rescheduled); finding the earliest slot descends one line per
+//! level, taking the first lane equal to the root's time, so ties go to the lower slot.
+//! For N = 10⁵ that is 6 levels and about 9 bytes per slot, against 17 levels and 32
+//! bytes per slot for the binary tournament tree [`BinaryTournament`] (as DynamO's CBT)
+//! it replaced: see `granlog bench` for the two measured side by side. "Invalidating" a
+//! slot is setting its time to +∞.
 
-/// Earliest-event queue over a fixed set of slots.
+/// The operations the engine needs of a queue (so the benchmark can compare them).
+pub trait Queue {
+    /// A queue of `slots` slots, all empty (time +∞).
+    fn with_slots(slots: usize) -> Self;
+    /// Sets the time of `slot`'s next event (+∞: none).
+    fn set(&mut self, slot: usize, time: f64);
+    /// The earliest event: its slot and time (time +∞ when the queue is empty).
+    fn peek(&self) -> (usize, f64);
+}
+
+const LANES: usize = 8;
+
+/// One cache line of times.
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(64))]
+struct Line([f64; LANES]);
+
+impl Line {
+    const EMPTY: Line = Line([f64::INFINITY; LANES]);
+
+    #[inline]
+    fn min(&self) -> f64 {
+        let v = &self.0;
+        let a = [v[0].min(v[4]), v[1].min(v[5]), v[2].min(v[6]), v[3].min(v[7])];
+        a[0].min(a[2]).min(a[1].min(a[3]))
+    }
+
+    /// The first lane holding `t` (which one of them does).
+    #[inline]
+    fn lane_of(&self, t: f64) -> usize {
+        self.0.iter().position(|&x| x == t).unwrap_or(0)
+    }
+}
+
+/// Earliest-event queue over a fixed set of slots: the 8-ary min-tree described above.
 #[derive(Debug, Clone)]
 pub struct EventQueue {
+    /// `levels[0]` holds the slots' times; node k of level l + 1 is the minimum of line k
+    /// of level l. The last level is a single line whose lane 0 is the root.
+    levels: Vec<Vec<Line>>,
+    slots: usize,
+}
+
+impl EventQueue {
+    /// A queue of `slots` slots, all empty (time +∞).
+    pub fn new(slots: usize) -> Self {
+        assert!(slots >= 1 && slots < u32::MAX as usize);
+        let mut levels = Vec::new();
+        let mut nodes = slots;
+        loop {
+            let lines = nodes.div_ceil(LANES);
+            levels.push(vec![Line::EMPTY; lines]);
+            if lines == 1 {
+                break;
+            }
+            nodes = lines;
+        }
+        EventQueue { levels, slots }
+    }
+
+    /// Number of slots.
+    pub fn capacity(&self) -> usize {
+        self.slots
+    }
+
+    /// Sets the time of `slot`'s next event (+∞: none).
+    #[inline]
+    pub fn set(&mut self, slot: usize, time: f64) {
+        debug_assert!(!time.is_nan(), "NaN event time for slot {slot}");
+        debug_assert!(slot < self.slots);
+        let mut node = slot;
+        self.levels[0][node / LANES].0[node % LANES] = time;
+        for l in 1..self.levels.len() {
+            let m = self.levels[l - 1][node / LANES].min();
+            node /= LANES;
+            let cell = &mut self.levels[l][node / LANES].0[node % LANES];
+            if *cell == m {
+                return;
+            }
+            *cell = m;
+        }
+    }
+
+    /// Empties `slot`.
+    #[inline]
+    pub fn clear(&mut self, slot: usize) {
+        self.set(slot, f64::INFINITY);
+    }
+
+    /// The time stored in `slot`.
+    #[inline]
+    pub fn time(&self, slot: usize) -> f64 {
+        self.levels[0][slot / LANES].0[slot % LANES]
+    }
+
+    /// The earliest event: its slot and time (time +∞ when the queue is empty); of equal
+    /// times, the lowest slot.
+    #[inline]
+    pub fn peek(&self) -> (usize, f64) {
+        let top = self.levels.len() - 1;
+        let t = self.levels[top][0].min();
+        let mut node = self.levels[top][0].lane_of(t);
+        for l in (0..top).rev() {
+            node = node * LANES + self.levels[l][node].lane_of(t);
+        }
+        (node, t)
+    }
+}
+
+impl Queue for EventQueue {
+    fn with_slots(slots: usize) -> Self {
+        Self::new(slots)
+    }
+    fn set(&mut self, slot: usize, time: f64) {
+        EventQueue::set(self, slot, time)
+    }
+    fn peek(&self) -> (usize, f64) {
+        EventQueue::peek(self)
+    }
+}
+
+impl Queue for BinaryTournament {
+    fn with_slots(slots: usize) -> Self {
+        Self::new(slots)
+    }
+    fn set(&mut self, slot: usize, time: f64) {
+        BinaryTournament::set(self, slot, time)
+    }
+    fn peek(&self) -> (usize, f64) {
+        BinaryTournament::peek(self)
+    }
+}
+
+/// The binary tournament tree, kept as the baseline the benchmark measures
+/// [`EventQueue`] against.
+#[derive(Debug, Clone)]
+pub struct BinaryTournament {
     /// Node k's winner as (time, slot); the root is node 1, the leaf of slot s is node
     /// `leaves + s`, the children of node k are 2k and 2k + 1. A match only reads the
     /// sibling, which shares the parent's cache line.
@@ -16,7 +156,7 @@ pub struct EventQueue {
     leaves: usize,
 }
 
-impl EventQueue {
+impl BinaryTournament {
     /// A queue of `slots` slots, all empty (time +∞).
     pub fn new(slots: usize) -> Self {
         assert!(slots >= 1 && slots < u32::MAX as usize);
@@ -28,7 +168,7 @@ impl EventQueue {
         for k in (1..leaves).rev() {
             tree[k] = Self::play(tree[2 * k], tree[2 * k + 1]);
         }
-        EventQueue { tree, leaves }
+        BinaryTournament { tree, leaves }
     }
 
     /// Number of slots usable (may exceed the number asked for, up to a power of two).
@@ -103,9 +243,14 @@ mod tests {
 
     #[test]
     fn matches_the_reference_on_random_push_pop_invalidate() {
-        for (slots, seed) in [(1, 1), (2, 2), (3, 3), (17, 4), (1000, 5)] {
+        check_against_reference::<EventQueue>();
+        check_against_reference::<BinaryTournament>();
+    }
+
+    fn check_against_reference<Q: Queue>() {
+        for (slots, seed) in [(1, 1), (2, 2), (3, 3), (8, 6), (9, 7), (17, 4), (64, 8), (65, 9), (1000, 5)] {
             let mut rng = Rng::from_seed(seed);
-            let mut q = EventQueue::new(slots);
+            let mut q = Q::with_slots(slots);
             let mut r = Reference {
                 times: vec![f64::INFINITY; slots],
             };
@@ -125,7 +270,7 @@ mod tests {
                     }
                     // invalidate
                     2 => {
-                        q.clear(s);
+                        q.set(s, f64::INFINITY);
                         r.times[s] = f64::INFINITY;
                     }
                     // pop: run the earliest and reschedule or drop it
@@ -134,20 +279,27 @@ mod tests {
                         assert_eq!((slot, t), r.peek());
                         if t.is_finite() {
                             now = t;
-                            q.clear(slot);
+                            q.set(slot, f64::INFINITY);
                             r.times[slot] = f64::INFINITY;
                         }
                     }
                 }
                 assert_eq!(q.peek(), r.peek(), "slots {slots}, step {step}");
-                assert_eq!(q.time(s), r.times[s]);
             }
         }
     }
 
     #[test]
     fn ties_go_to_the_lower_slot() {
-        let mut q = EventQueue::new(8);
+        let mut q = EventQueue::new(100);
+        for s in [77, 12, 64, 99] {
+            q.set(s, 1.0);
+        }
+        assert_eq!(q.peek(), (12, 1.0));
+        q.clear(12);
+        assert_eq!(q.peek(), (64, 1.0));
+        assert_eq!(q.time(77), 1.0);
+        let mut q = BinaryTournament::new(8);
         q.set(5, 1.0);
         q.set(3, 1.0);
         q.set(6, 1.0);

@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use clap::Args;
 
-use granlog::queue::EventQueue;
+use granlog::queue::{BinaryTournament, EventQueue, Queue};
 use granlog::rng::Rng;
 use granlog::{Error, Result};
 
@@ -186,11 +186,11 @@ struct Row {
 /// rescheduled a mean time of 1 later (exponentially distributed), and about one pop in
 /// four (a collision) also reschedules a random other slot (its partner). Returns
 /// millions of operations (pops + reschedules) per second, median of `repeats`.
-fn queue_bench(slots: usize, ops_target: u64, repeats: usize) -> f64 {
+fn queue_bench<Q: Queue>(slots: usize, ops_target: u64, repeats: usize) -> f64 {
     let mut rates = Vec::new();
     for r in 0..repeats {
         let mut rng = Rng::from_seed(7 + r as u64);
-        let mut q = EventQueue::new(slots);
+        let mut q = Q::with_slots(slots);
         let exp = |rng: &mut Rng| -(1.0 - rng.uniform()).ln();
         for s in 0..slots {
             q.set(s, exp(&mut rng));
@@ -324,13 +324,16 @@ pub fn bench(args: BenchArgs) -> Result<Outcome> {
     let mut queue = Vec::new();
     if !args.no_queue {
         println!();
-        for slots in [100_000usize, 1_000_000] {
-            let rate = queue_bench(slots, 20_000_000, args.repeats);
+        println!("Event queue alone, M operations/s (pop + reschedule, 1 in 4 also a partner):");
+        for slots in [100_000usize, 1_000_000, 3_000_000] {
+            let ours = queue_bench::<EventQueue>(slots, 20_000_000, args.repeats);
+            let binary = queue_bench::<BinaryTournament>(slots, 20_000_000, args.repeats);
             println!(
-                "event queue alone, {} slots: {rate:.1} M operations/s (pop + reschedule, 1 in 4 also a partner)",
-                pretty_count(slots as u64)
+                "  {} slots: 8-ary line tree (used) {ours:.1}, binary tournament tree {binary:.1} (×{:.2})",
+                pretty_count(slots as u64),
+                ours / binary
             );
-            queue.push(serde_json::json!({"slots": slots, "mops_per_second": rate}));
+            queue.push(serde_json::json!({"slots": slots, "eight_ary": ours, "binary": binary}));
         }
     }
     if let Some(path) = &args.json {
