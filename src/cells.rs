@@ -1,8 +1,23 @@
 //! The cell grid: the box cut into `nc × nc` square cells no narrower than a disk
 //! diameter, each holding an intrusive doubly linked list of the disks whose centres lie
 //! in it. Two disks can touch only if their cells are neighbours (3 × 3 block).
+//!
+//! Each disk is filed under integer cell coordinates, which may run past the box (the
+//! engine counts crossings in a disk's own unwrapped frame); the cell is their wrap. A
+//! disk's list links and coordinates share one 16-byte record, so moving a disk or
+//! walking past it touches one cache line of the grid.
 
 const NONE: u32 = u32::MAX;
+
+/// A disk's place in the grid.
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(16))]
+struct Link {
+    next: u32,
+    prev: u32,
+    cx: i32,
+    cy: i32,
+}
 
 /// Cells of a periodic square box.
 #[derive(Debug, Clone)]
@@ -12,9 +27,7 @@ pub struct CellGrid {
     /// Cell width L / nc (≥ the disk diameter).
     pub width: f64,
     head: Vec<u32>,
-    next: Vec<u32>,
-    prev: Vec<u32>,
-    cell_of: Vec<u32>,
+    links: Vec<Link>,
 }
 
 impl CellGrid {
@@ -28,9 +41,15 @@ impl CellGrid {
             nc,
             width: l / nc as f64,
             head: vec![NONE; nc as usize * nc as usize],
-            next: vec![NONE; n_disks],
-            prev: vec![NONE; n_disks],
-            cell_of: vec![NONE; n_disks],
+            links: vec![
+                Link {
+                    next: NONE,
+                    prev: NONE,
+                    cx: 0,
+                    cy: 0,
+                };
+                n_disks
+            ],
         }
     }
 
@@ -40,53 +59,70 @@ impl CellGrid {
         ((x / self.width) as i32).clamp(0, self.nc as i32 - 1)
     }
 
-    /// Index of the cell at wrapped coordinates (cx, cy), any integers.
+    /// Index of the cell at coordinates (cx, cy), any integers (wrapped).
     #[inline]
     pub fn index(&self, cx: i32, cy: i32) -> u32 {
         let nc = self.nc as i32;
         (cy.rem_euclid(nc) * nc + cx.rem_euclid(nc)) as u32
     }
 
+    /// The coordinates disk `i` is filed under.
+    #[inline]
+    pub fn coords(&self, i: u32) -> (i32, i32) {
+        let l = &self.links[i as usize];
+        (l.cx, l.cy)
+    }
+
     /// The cell disk `i` is in.
     #[inline]
     pub fn cell_of(&self, i: u32) -> u32 {
-        self.cell_of[i as usize]
+        let (cx, cy) = self.coords(i);
+        self.index(cx, cy)
     }
 
-    /// Puts disk `i` (in no cell yet) into `cell`.
+    /// Files disk `i` (in no cell yet) under coordinates (cx, cy).
     #[inline]
-    pub fn insert(&mut self, i: u32, cell: u32) {
-        let h = self.head[cell as usize];
-        self.next[i as usize] = h;
-        self.prev[i as usize] = NONE;
+    pub fn insert(&mut self, i: u32, cx: i32, cy: i32) {
+        let cell = self.index(cx, cy) as usize;
+        let h = self.head[cell];
+        self.links[i as usize] = Link {
+            next: h,
+            prev: NONE,
+            cx,
+            cy,
+        };
         if h != NONE {
-            self.prev[h as usize] = i;
+            self.links[h as usize].prev = i;
         }
-        self.head[cell as usize] = i;
-        self.cell_of[i as usize] = cell;
+        self.head[cell] = i;
     }
 
     /// Takes disk `i` out of its cell.
     #[inline]
-    pub fn remove(&mut self, i: u32) {
-        let (p, n) = (self.prev[i as usize], self.next[i as usize]);
-        if p != NONE {
-            self.next[p as usize] = n;
+    fn remove(&mut self, i: u32) {
+        let Link { next, prev, cx, cy } = self.links[i as usize];
+        if prev != NONE {
+            self.links[prev as usize].next = next;
         } else {
-            self.head[self.cell_of[i as usize] as usize] = n;
+            let cell = self.index(cx, cy) as usize;
+            self.head[cell] = next;
         }
-        if n != NONE {
-            self.prev[n as usize] = p;
+        if next != NONE {
+            self.links[next as usize].prev = prev;
         }
-        self.cell_of[i as usize] = NONE;
     }
 
-    /// Moves disk `i` to `cell` (no-op if already there).
+    /// Re-files disk `i` under coordinates (cx, cy), moving it if its cell changes.
     #[inline]
-    pub fn move_to(&mut self, i: u32, cell: u32) {
-        if self.cell_of[i as usize] != cell {
+    pub fn move_to(&mut self, i: u32, cx: i32, cy: i32) {
+        let (ox, oy) = self.coords(i);
+        if self.index(ox, oy) == self.index(cx, cy) {
+            let l = &mut self.links[i as usize];
+            l.cx = cx;
+            l.cy = cy;
+        } else {
             self.remove(i);
-            self.insert(i, cell);
+            self.insert(i, cx, cy);
         }
     }
 
@@ -109,7 +145,7 @@ impl CellGrid {
                 let mut j = self.head[c as usize];
                 while j != NONE {
                     f(j);
-                    j = self.next[j as usize];
+                    j = self.links[j as usize].next;
                 }
             }
         }
@@ -121,7 +157,7 @@ impl CellGrid {
         let mut j = self.head[cell as usize];
         while j != NONE {
             f(j);
-            j = self.next[j as usize];
+            j = self.links[j as usize].next;
         }
     }
 
@@ -131,7 +167,7 @@ impl CellGrid {
         let mut j = self.head[cell as usize];
         while j != NONE {
             out.push(j);
-            j = self.next[j as usize];
+            j = self.links[j as usize].next;
         }
         out
     }
@@ -146,15 +182,22 @@ mod tests {
         let mut g = CellGrid::new(4, 10.0, 2.0, 1.0);
         assert_eq!(g.nc, 5);
         for i in 0..4 {
-            g.insert(i, 0);
+            g.insert(i, 0, 0);
         }
         g.remove(2);
         assert_eq!(g.members(0), vec![3, 1, 0]);
-        g.move_to(3, 7);
-        g.move_to(0, 7);
+        g.move_to(3, 2, 1);
+        g.move_to(0, 2, 1);
         assert_eq!(g.members(0), vec![1]);
         assert_eq!(g.members(7), vec![0, 3]);
         assert_eq!(g.cell_of(0), 7);
+        // Coordinates past the box: the same cell, new coordinates, list untouched.
+        g.move_to(0, 7, -4);
+        assert_eq!(g.coords(0), (7, -4));
+        assert_eq!(g.members(7), vec![0, 3]);
+        g.move_to(0, 8, -4);
+        assert_eq!(g.members(8), vec![0]);
+        assert_eq!(g.members(7), vec![3]);
     }
 
     #[test]
@@ -162,15 +205,15 @@ mod tests {
         let mut g = CellGrid::new(3, 3.5, 2.0, 1.0); // 1 cell per side
         assert_eq!(g.nc, 1);
         for i in 0..3 {
-            g.insert(i, 0);
+            g.insert(i, 0, 0);
         }
         let mut seen = vec![];
         g.for_each_neighbour(0, 0, |j| seen.push(j));
         assert_eq!(seen.len(), 3);
 
         let mut g = CellGrid::new(2, 10.0, 2.0, 1.0);
-        g.insert(0, g.index(0, 0));
-        g.insert(1, g.index(4, 4)); // diagonal neighbour across both boundaries
+        g.insert(0, 0, 0);
+        g.insert(1, 4, 4); // diagonal neighbour across both boundaries
         let mut seen = vec![];
         g.for_each_neighbour(0, 0, |j| seen.push(j));
         assert_eq!(seen, vec![1, 0]);

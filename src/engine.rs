@@ -1,19 +1,25 @@
 //! The event-driven engine: the only code that mutates the state.
 //!
-//! State is one compact record per disk (48 bytes, one cache line or two): a reference
-//! position (at its own last collision time, wrapped into the box), its velocity, that
-//! time, and its collision count. (Measured against struct-of-arrays, which needs five
-//! cache lines per neighbour visited: see the benchmark notes in the README.) Disks are streamed lazily: nothing moves between events, positions are computed
-//! on demand with [`fly`]. Cell crossings only change the cell a disk is filed in, never
-//! its reference state, so replay from the collision records alone is exact.
+//! Each disk is one 64-byte record, one cache line: its reference state (position at its
+//! own last collision time, wrapped into the box; velocity; that time; its collision
+//! count) and its best predicted collision (time, partner, the partner's count then).
+//! Its cell coordinates and list links are one 16-byte record in the [`CellGrid`]. So an
+//! event touches one line of the disk and one of the grid, plus one line per neighbour
+//! visited and its link. Disks are streamed lazily: nothing moves between events,
+//! positions are computed on demand with [`fly`]. Cell crossings only change the cell a
+//! disk is filed in, never its reference state, so replay from the collision records
+//! alone is exact.
 //!
 //! Every disk has exactly one scheduled event, the earlier of its best predicted
 //! collision and its next cell crossing, held in one [`EventQueue`] slot. A predicted
 //! collision stores the partner's collision count at prediction time; if the partner has
 //! collided since, the event is stale and the disk is re-predicted (O(1) invalidation).
 //! The best collision is kept across cell crossings (the trajectories did not change), so
-//! a crossing only scans the three cells that became neighbours. Two extra slots hold the
-//! next energy sample and the stop time.
+//! a crossing only scans the three cells that became neighbours. The crossing itself is
+//! not stored: it is recomputed from the reference state and the cell coordinates when it
+//! is due. Two extra slots hold the next energy sample and the stop time.
+//!
+//! [`fly`]: crate::geometry::fly
 
 use crate::cells::CellGrid;
 use crate::collision::{collide, energy_loss, predict_pair, DiskState};
@@ -36,35 +42,50 @@ enum Crossing {
     MinusY,
 }
 
-/// A disk's scheduled events: its best predicted collision and its next crossing.
-#[derive(Debug, Clone, Copy)]
-struct Plan {
-    /// Time of the best predicted collision (+∞: none).
-    collision_t: f64,
-    /// Time of the next cell crossing (+∞: none).
-    crossing_t: f64,
-    /// Partner of the predicted collision.
+/// A disk's best predicted collision.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Prediction {
+    /// Its time (+∞: none).
+    t: f64,
+    /// The partner.
     partner: u32,
-    /// The partner's collision count when the collision was predicted.
+    /// The partner's collision count when it was predicted.
     partner_count: u32,
-    /// Direction of the next crossing.
-    crossing: Crossing,
 }
 
-impl Plan {
-    const NONE: Plan = Plan {
-        collision_t: f64::INFINITY,
-        crossing_t: f64::INFINITY,
+impl Prediction {
+    const NONE: Prediction = Prediction {
+        t: f64::INFINITY,
         partner: u32::MAX,
         partner_count: 0,
-        crossing: Crossing::PlusX,
     };
+}
 
-    /// The slot's time: the earlier of the two (a collision wins a tie).
+/// One disk as the engine keeps it: reference state and best predicted collision, in
+/// one cache line.
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(64))]
+pub struct Disk {
+    state: DiskState,
+    next: Prediction,
+}
+
+impl Disk {
+    /// The disk's reference state.
     #[inline]
-    fn next(&self) -> f64 {
-        self.collision_t.min(self.crossing_t)
+    pub fn state(&self) -> &DiskState {
+        &self.state
     }
+}
+
+/// A pair whose predicted contact turned out to be a tangent pass: not predicted again
+/// until one of the two collides.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Skip {
+    i: u32,
+    i_count: u32,
+    j: u32,
+    j_count: u32,
 }
 
 /// Scheduled events that are not a disk's.
@@ -110,16 +131,11 @@ pub struct Engine {
     law: Law,
     n: usize,
     now: f64,
-    disks: Vec<DiskState>,
-    // Unwrapped cell coordinates in each disk's reference frame.
-    ix: Vec<i32>,
-    iy: Vec<i32>,
+    disks: Vec<Disk>,
+    // Each disk filed under its cell coordinates, unwrapped, in its reference frame.
     cells: CellGrid,
-    // Each disk's scheduled events; the earlier one's time is in the queue.
-    plans: Vec<Plan>,
-    // A partner (and its collision count) whose predicted contact turned out not to be
-    // approaching (a tangent pass): not predicted again until one of the two changes.
-    skip: Vec<(u32, u32)>,
+    // Tangent passes in force (almost always none).
+    skips: Vec<Skip>,
     queue: EventQueue,
     counters: Counters,
     kinetic: f64,
@@ -171,12 +187,15 @@ impl Engine {
             law: config.restitution,
             n,
             now,
-            disks,
-            ix: vec![0; n],
-            iy: vec![0; n],
+            disks: disks
+                .into_iter()
+                .map(|state| Disk {
+                    state,
+                    next: Prediction::NONE,
+                })
+                .collect(),
             cells,
-            plans: vec![Plan::NONE; n],
-            skip: vec![(u32::MAX, 0); n],
+            skips: Vec::new(),
             queue: EventQueue::new(n + 2),
             counters: Counters {
                 collisions,
@@ -188,12 +207,10 @@ impl Engine {
         for i in 0..n {
             // Cell coordinates in the disk's reference frame (x_ref + drift, unwrapped),
             // where the crossing times are computed.
-            let p = e.disks[i].position_at(now);
+            let p = e.disks[i].state.position_at(now);
             let w = e.cells.width;
             let (cx, cy) = ((p.x / w).floor() as i32, (p.y / w).floor() as i32);
-            e.ix[i] = cx;
-            e.iy[i] = cy;
-            e.cells.insert(i as u32, e.cells.index(cx, cy));
+            e.cells.insert(i as u32, cx, cy);
         }
         e.kinetic = e.kinetic_energy();
         for i in 0..n {
@@ -239,13 +256,20 @@ impl Engine {
 
     /// Kinetic energy Σ ½ m v², summed afresh.
     pub fn kinetic_energy(&self) -> f64 {
-        let s: f64 = self.disks.iter().map(|d| d.vx * d.vx + d.vy * d.vy).sum();
+        let s: f64 = self
+            .disks
+            .iter()
+            .map(|d| d.state.vx * d.state.vx + d.state.vy * d.state.vy)
+            .sum();
         0.5 * self.mass * s
     }
 
     /// Total momentum Σ m v.
     pub fn momentum(&self) -> Vec2 {
-        let p = self.disks.iter().fold(Vec2::ZERO, |p, d| p + d.velocity());
+        let p = self
+            .disks
+            .iter()
+            .fold(Vec2::ZERO, |p, d| p + d.state.velocity());
         p * self.mass
     }
 
@@ -262,12 +286,7 @@ impl Engine {
 
     /// Borrowed view of the full state.
     pub fn state(&self) -> StateView<'_> {
-        StateView {
-            now: self.now,
-            l: self.bx.l,
-            collisions: self.counters.collisions,
-            disks: &self.disks,
-        }
+        StateView::new(self.now, self.bx.l, self.counters.collisions, &self.disks)
     }
 
     /// Schedules (or, with +∞, cancels) a non-disk event.
@@ -299,10 +318,11 @@ impl Engine {
                 });
             }
             let i = slot;
-            let plan = self.plans[i];
-            if plan.collision_t <= plan.crossing_t {
-                let j = plan.partner as usize;
-                if self.disks[j].count != plan.partner_count {
+            let next = self.disks[i].next;
+            if next.t == t {
+                // The collision (it wins a tie with the crossing).
+                let j = next.partner as usize;
+                if self.disks[j].state.count != next.partner_count {
                     self.counters.invalidated += 1;
                     self.predict(i);
                     continue;
@@ -313,10 +333,21 @@ impl Engine {
                 // Not approaching after all (a tangent pass, or round-off at grazing
                 // incidence): the prediction is a function of the two states, so drop
                 // this pair until one of them changes, or it would come straight back.
-                self.skip[i] = (j as u32, self.disks[j].count);
+                let (ci, cj) = (self.disks[i].state.count, self.disks[j].state.count);
+                let disks = &self.disks;
+                self.skips.retain(|s| {
+                    disks[s.i as usize].state.count == s.i_count
+                        && disks[s.j as usize].state.count == s.j_count
+                });
+                self.skips.push(Skip {
+                    i: i as u32,
+                    i_count: ci,
+                    j: j as u32,
+                    j_count: cj,
+                });
                 self.predict(i);
             } else {
-                self.cross(i, plan.crossing);
+                self.cross(i);
             }
         }
     }
@@ -324,29 +355,26 @@ impl Engine {
     /// Moves disk `i` into the neighbouring cell it is crossing into, then updates its
     /// plan: the kept collision (if its partner has not collided since) against the disks
     /// of the three cells that just became neighbours.
-    fn cross(&mut self, i: usize, dir: Crossing) {
+    fn cross(&mut self, i: usize) {
+        let (t, dir) = self.next_crossing(i);
+        debug_assert_eq!(t, self.now);
         let (dx, dy) = match dir {
             Crossing::PlusX => (1, 0),
             Crossing::MinusX => (-1, 0),
             Crossing::PlusY => (0, 1),
             Crossing::MinusY => (0, -1),
         };
-        self.ix[i] += dx;
-        self.iy[i] += dy;
+        let (cx, cy) = self.cells.coords(i as u32);
+        let (cx, cy) = (cx + dx, cy + dy);
         self.counters.crossings += 1;
-        let cell = self.cells.index(self.ix[i], self.iy[i]);
-        self.cells.move_to(i as u32, cell);
-        let plan = self.plans[i];
-        let kept_valid = plan.collision_t == f64::INFINITY
-            || self.disks[plan.partner as usize].count == plan.partner_count;
+        self.cells.move_to(i as u32, cx, cy);
+        let mut next = self.disks[i].next;
+        let kept_valid = next.t == f64::INFINITY
+            || self.disks[next.partner as usize].state.count == next.partner_count;
         if !kept_valid || self.cells.nc < 4 {
             self.predict(i);
             return;
         }
-        let mut plan = plan;
-        plan.crossing_t = f64::INFINITY;
-        self.plan_crossing(i, &mut plan);
-        let (cx, cy) = (self.ix[i], self.iy[i]);
         // The new row or column of neighbour cells, one further in the crossing direction.
         for k in -1..=1 {
             let (nx, ny) = if dx != 0 {
@@ -355,10 +383,11 @@ impl Engine {
                 (cx + k, cy + dy)
             };
             let c = self.cells.index(nx, ny);
-            self.scan_cell(i, c, &mut plan);
+            self.scan_cell(i, c, &mut next);
         }
-        self.plans[i] = plan;
-        self.queue.set(i, plan.next());
+        self.disks[i].next = next;
+        let (crossing_t, _) = self.next_crossing(i);
+        self.queue.set(i, next.t.min(crossing_t));
     }
 
     fn collide(&mut self, i: usize, j: usize) -> Option<CollisionEvent> {
@@ -366,22 +395,14 @@ impl Engine {
         // event (the rule is symmetric to the bit, the record's orientation is not).
         let (i, j) = (i.min(j), i.max(j));
         let t = self.now;
-        let (mut a, mut b) = (self.disks[i], self.disks[j]);
+        let (mut a, mut b) = (self.disks[i].state, self.disks[j].state);
         let (vi, vj) = (a.velocity(), b.velocity());
         let hit = collide(&mut a, &mut b, t, &self.bx, &self.law)?;
-        self.disks[i] = a;
-        self.disks[j] = b;
-        self.skip[i] = (u32::MAX, 0);
-        self.skip[j] = (u32::MAX, 0);
-        for k in [i, j] {
-            let (cx, cy) = (
-                self.cells.coord(self.disks[k].x),
-                self.cells.coord(self.disks[k].y),
-            );
-            self.ix[k] = cx;
-            self.iy[k] = cy;
-            let cell = self.cells.index(cx, cy);
-            self.cells.move_to(k as u32, cell);
+        self.disks[i].state = a;
+        self.disks[j].state = b;
+        for (k, d) in [(i, a), (j, b)] {
+            let (cx, cy) = (self.cells.coord(d.x), self.cells.coord(d.y));
+            self.cells.move_to(k as u32, cx, cy);
         }
         let loss = energy_loss(hit.g, hit.eps, self.mass);
         self.kinetic -= loss;
@@ -406,12 +427,11 @@ impl Engine {
         })
     }
 
-    /// Plans disk `i` afresh from now on: its next crossing and its best collision with
-    /// the disks of the 3 × 3 neighbouring cells; files the earlier in its queue slot.
+    /// Plans disk `i` afresh from now on: its best collision with the disks of the 3 × 3
+    /// neighbouring cells and its next crossing; files the earlier in its queue slot.
     fn predict(&mut self, i: usize) {
-        let mut plan = Plan::NONE;
-        self.plan_crossing(i, &mut plan);
-        let (cx, cy) = (self.ix[i], self.iy[i]);
+        let mut next = Prediction::NONE;
+        let (cx, cy) = self.cells.coords(i as u32);
         if self.cells.nc < 3 {
             // Fewer than three cells per side: visit each neighbour cell once.
             let mut cells = [u32::MAX; 9];
@@ -426,26 +446,28 @@ impl Engine {
                 }
             }
             for &c in &cells[..k] {
-                self.scan_cell(i, c, &mut plan);
+                self.scan_cell(i, c, &mut next);
             }
         } else {
             for dy in -1..=1 {
                 for dx in -1..=1 {
                     let c = self.cells.index(cx + dx, cy + dy);
-                    self.scan_cell(i, c, &mut plan);
+                    self.scan_cell(i, c, &mut next);
                 }
             }
         }
-        self.plans[i] = plan;
-        self.queue.set(i, plan.next());
+        self.disks[i].next = next;
+        let (crossing_t, _) = self.next_crossing(i);
+        self.queue.set(i, next.t.min(crossing_t));
     }
 
-    /// Sets `plan`'s next crossing of disk `i`, from its reference frame, where the cell
-    /// boundaries lie at k·w.
+    /// Disk `i`'s next cell crossing (time, direction), from its reference frame, where
+    /// the cell boundaries lie at k·w: never before now.
     #[inline]
-    fn plan_crossing(&self, i: usize, plan: &mut Plan) {
-        let d = &self.disks[i];
+    fn next_crossing(&self, i: usize) -> (f64, Crossing) {
+        let d = &self.disks[i].state;
         let w = self.cells.width;
+        let (ix, iy) = self.cells.coords(i as u32);
         let cross = |r: f64, v: f64, c: i32| -> f64 {
             if v > 0.0 {
                 d.t + ((c + 1) as f64 * w - r) / v
@@ -455,51 +477,61 @@ impl Engine {
                 f64::INFINITY
             }
         };
-        let tx = cross(d.x, d.vx, self.ix[i]).max(self.now);
-        let ty = cross(d.y, d.vy, self.iy[i]).max(self.now);
+        let tx = cross(d.x, d.vx, ix).max(self.now);
+        let ty = cross(d.y, d.vy, iy).max(self.now);
         if tx <= ty {
-            plan.crossing_t = tx;
-            plan.crossing = if d.vx > 0.0 {
+            let dir = if d.vx > 0.0 {
                 Crossing::PlusX
             } else {
                 Crossing::MinusX
             };
+            (tx, dir)
         } else {
-            plan.crossing_t = ty;
-            plan.crossing = if d.vy > 0.0 {
+            let dir = if d.vy > 0.0 {
                 Crossing::PlusY
             } else {
                 Crossing::MinusY
             };
+            (ty, dir)
         }
     }
 
-    /// Improves `plan` with disk `i`'s collisions with the disks filed in `cell`.
+    /// Improves `next` with disk `i`'s collisions with the disks filed in `cell`.
     #[inline]
-    fn scan_cell(&self, i: usize, cell: u32, plan: &mut Plan) {
+    fn scan_cell(&self, i: usize, cell: u32, next: &mut Prediction) {
         let now = self.now;
-        let di = &self.disks[i];
+        let di = &self.disks[i].state;
         let (bx, sigma2) = (self.bx, self.sigma2);
-        let skip = self.skip[i];
         self.cells.for_each_in(cell, |j| {
             if j as usize == i {
                 return;
             }
-            let dj = &self.disks[j as usize];
-            if (j, dj.count) == skip {
-                return;
-            }
+            let dj = &self.disks[j as usize].state;
             if let Some(t) = predict_pair(di, dj, &bx, sigma2) {
                 // Never in the past (a safety net for round-off: the pair would have
                 // been found touching earlier).
                 let t = t.max(now);
-                if t < plan.collision_t || (t == plan.collision_t && j < plan.partner) {
-                    plan.collision_t = t;
-                    plan.partner = j;
-                    plan.partner_count = dj.count;
+                if (t < next.t || (t == next.t && j < next.partner)) && !self.skipped(i, j) {
+                    *next = Prediction {
+                        t,
+                        partner: j,
+                        partner_count: dj.count,
+                    };
                 }
             }
         });
+    }
+
+    /// Whether the pair (i, j) is a tangent pass still in force.
+    #[inline]
+    fn skipped(&self, i: usize, j: u32) -> bool {
+        !self.skips.is_empty()
+            && self.skips.iter().any(|s| {
+                s.i as usize == i
+                    && s.j == j
+                    && self.disks[i].state.count == s.i_count
+                    && self.disks[j as usize].state.count == s.j_count
+            })
     }
 
     /// Smallest centre distance over all pairs, by brute force over the cells (for checks):
@@ -519,8 +551,7 @@ impl Engine {
         // Re-file every disk by its current position: a check must not trust the cells.
         let mut grid = CellGrid::new(self.n, self.bx.l, self.cells.width, self.cells.width);
         for (i, p) in pos.iter().enumerate() {
-            let c = grid.index(grid.coord(p.x), grid.coord(p.y));
-            grid.insert(i as u32, c);
+            grid.insert(i as u32, grid.coord(p.x), grid.coord(p.y));
         }
         for (i, p) in pos.iter().enumerate() {
             grid.for_each_neighbour(grid.coord(p.x), grid.coord(p.y), |j| {

@@ -56,7 +56,7 @@ fn place_disks(config: &Config, bx: &PeriodicBox, rng: &mut Rng) -> Result<Vec<V
                 free = free && !overlap_disk_disk(bx, p, pos[j as usize], sigma);
             });
             if free {
-                grid.insert(i as u32, grid.index(cx, cy));
+                grid.insert(i as u32, cx, cy);
                 pos.push(p);
                 break;
             }

@@ -4,6 +4,7 @@
 
 use crate::collision::DiskState;
 use crate::config::Config;
+use crate::engine::Disk;
 use crate::error::Result;
 use crate::geometry::Vec2;
 
@@ -68,12 +69,21 @@ pub struct StateView<'a> {
     pub l: f64,
     /// Collisions so far.
     pub collisions: u64,
-    /// Each disk's reference state: position at its own last collision time `t`
-    /// (0 at the start), wrapped into [0, L); velocity; collision count.
-    pub disks: &'a [DiskState],
+    /// The engine's records, which hold the reference states.
+    disks: &'a [Disk],
 }
 
-impl StateView<'_> {
+impl<'a> StateView<'a> {
+    /// A view of the engine's records.
+    pub(crate) fn new(now: f64, l: f64, collisions: u64, disks: &'a [Disk]) -> Self {
+        StateView {
+            now,
+            l,
+            collisions,
+            disks,
+        }
+    }
+
     /// Number of disks.
     pub fn len(&self) -> usize {
         self.disks.len()
@@ -84,10 +94,21 @@ impl StateView<'_> {
         self.disks.is_empty()
     }
 
+    /// Disk `i`'s reference state: position at its own last collision time `t` (0 at the
+    /// start), wrapped into [0, L); velocity; collision count.
+    pub fn disk(&self, i: usize) -> &'a DiskState {
+        self.disks[i].state()
+    }
+
+    /// Every disk's reference state, by id.
+    pub fn disk_states(&self) -> Vec<DiskState> {
+        self.disks.iter().map(|d| *d.state()).collect()
+    }
+
     /// Position of disk `i` at the current time, wrapped into [0, L).
     pub fn position(&self, i: usize) -> Vec2 {
         let bx = crate::geometry::PeriodicBox { l: self.l };
-        let p = self.disks[i].position_at(self.now);
+        let p = self.disk(i).position_at(self.now);
         Vec2::new(bx.wrap(p.x), bx.wrap(p.y))
     }
 }

@@ -1,16 +1,16 @@
 //! The event queue: one slot per disk plus a few for scheduled events, each holding the
 //! time of that slot's next event, ordered by (time, slot). It knows nothing of physics.
 //!
-//! [`EventQueue`] is an 8-ary min-tree laid out by cache lines: the leaves are the slots'
-//! times, eight to a 64-byte line, and each level above holds the minimum of each line
-//! of the level below, up to one root. Changing a slot's time recomputes one line's
-//! minimum per level and stops as soon as a minimum is unchanged (usually at once when
-//! a non-earliest slot is rescheduled); finding the earliest slot descends one line per
-//! level, taking the first lane equal to the root's time, so ties go to the lower slot.
-//! For N = 10⁵ that is 6 levels and about 9 bytes per slot, against 17 levels and 32
-//! bytes per slot for the binary tournament tree [`BinaryTournament`] (as DynamO's CBT)
-//! it replaced: see `granlog bench` for the two measured side by side. "Invalidating" a
-//! slot is setting its time to +∞.
+//! [`EventQueue`] is an 8-ary tournament tree laid out by cache lines: the leaves are
+//! the slots' times, eight to a 64-byte line; each level above holds, per line of the
+//! level below, its winner (earliest time, then lowest slot), eight to a group; the last
+//! group's winner is the root, kept apart, so the earliest event is read in O(1).
+//! Changing a slot's time replays one line per level and stops as soon as a winner is
+//! unchanged (usually at once when a slot that was not winning is rescheduled). For
+//! N = 10⁵ that is 6 levels and about 10 bytes per slot, against 17 levels and 32 bytes
+//! per slot for the binary tournament tree [`BinaryTournament`] (as DynamO's CBT) it
+//! replaced: `granlog bench` measures the two side by side. "Invalidating" a slot is
+//! setting its time to +∞.
 
 /// The operations the engine needs of a queue (so the benchmark can compare them).
 pub trait Queue {
@@ -24,34 +24,42 @@ pub trait Queue {
 
 const LANES: usize = 8;
 
-/// One cache line of times.
+/// One cache line of the slots' times.
 #[derive(Debug, Clone, Copy)]
 #[repr(C, align(64))]
 struct Line([f64; LANES]);
 
-impl Line {
-    const EMPTY: Line = Line([f64::INFINITY; LANES]);
-
-    #[inline]
-    fn min(&self) -> f64 {
-        let v = &self.0;
-        let a = [v[0].min(v[4]), v[1].min(v[5]), v[2].min(v[6]), v[3].min(v[7])];
-        a[0].min(a[2]).min(a[1].min(a[3]))
-    }
-
-    /// The first lane holding `t` (which one of them does).
-    #[inline]
-    fn lane_of(&self, t: f64) -> usize {
-        self.0.iter().position(|&x| x == t).unwrap_or(0)
-    }
+/// Eight subtrees' winners: their times and slots (a pair of cache lines).
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(128))]
+struct Group {
+    t: [f64; LANES],
+    slot: [u32; LANES],
 }
 
-/// Earliest-event queue over a fixed set of slots: the 8-ary min-tree described above.
+/// The earliest of eight (time, slot) pairs and its lane; of equal times, the first lane
+/// (which holds the lower slots).
+#[inline]
+fn winner(t: &[f64; LANES]) -> (f64, usize) {
+    let mut best = (t[0], 0);
+    for (lane, &x) in t.iter().enumerate().skip(1) {
+        if x < best.0 {
+            best = (x, lane);
+        }
+    }
+    best
+}
+
+/// Earliest-event queue over a fixed set of slots: the 8-ary tree described above.
 #[derive(Debug, Clone)]
 pub struct EventQueue {
-    /// `levels[0]` holds the slots' times; node k of level l + 1 is the minimum of line k
-    /// of level l. The last level is a single line whose lane 0 is the root.
-    levels: Vec<Vec<Line>>,
+    /// The slots' times, eight per line.
+    leaves: Vec<Line>,
+    /// `groups[0][k]` holds the winners of leaf lines 8k..8k+7; `groups[l + 1][k]` those
+    /// of groups 8k..8k+7 of level l. The last level is a single group.
+    groups: Vec<Vec<Group>>,
+    /// The overall winner (time, slot).
+    root: (f64, u32),
     slots: usize,
 }
 
@@ -59,17 +67,35 @@ impl EventQueue {
     /// A queue of `slots` slots, all empty (time +∞).
     pub fn new(slots: usize) -> Self {
         assert!(slots >= 1 && slots < u32::MAX as usize);
-        let mut levels = Vec::new();
-        let mut nodes = slots;
-        loop {
-            let lines = nodes.div_ceil(LANES);
-            levels.push(vec![Line::EMPTY; lines]);
-            if lines == 1 {
-                break;
-            }
-            nodes = lines;
+        let lines = slots.div_ceil(LANES);
+        let leaves = vec![Line([f64::INFINITY; LANES]); lines];
+        let mut groups = Vec::new();
+        // Level 0's lane k of group g stands for leaf line 8g + k, whose first slot wins
+        // an all-empty line.
+        let mut nodes = lines;
+        let first_slot_of = |node: usize, level: usize| node * LANES.pow(level as u32 + 1);
+        let mut level = 0;
+        while nodes > 1 {
+            let count = nodes.div_ceil(LANES);
+            let level_groups = (0..count)
+                .map(|g| Group {
+                    t: [f64::INFINITY; LANES],
+                    slot: std::array::from_fn(|k| {
+                        let node = g * LANES + k;
+                        first_slot_of(node, level).min(u32::MAX as usize) as u32
+                    }),
+                })
+                .collect();
+            groups.push(level_groups);
+            nodes = count;
+            level += 1;
         }
-        EventQueue { levels, slots }
+        EventQueue {
+            leaves,
+            groups,
+            root: (f64::INFINITY, 0),
+            slots,
+        }
     }
 
     /// Number of slots.
@@ -82,17 +108,24 @@ impl EventQueue {
     pub fn set(&mut self, slot: usize, time: f64) {
         debug_assert!(!time.is_nan(), "NaN event time for slot {slot}");
         debug_assert!(slot < self.slots);
-        let mut node = slot;
-        self.levels[0][node / LANES].0[node % LANES] = time;
-        for l in 1..self.levels.len() {
-            let m = self.levels[l - 1][node / LANES].min();
-            node /= LANES;
-            let cell = &mut self.levels[l][node / LANES].0[node % LANES];
-            if *cell == m {
+        let mut node = slot / LANES;
+        let line = &mut self.leaves[node];
+        line.0[slot % LANES] = time;
+        let (t, lane) = winner(&line.0);
+        let mut best = (t, (node * LANES + lane) as u32);
+        for level in &mut self.groups {
+            let g = &mut level[node / LANES];
+            let k = node % LANES;
+            if g.t[k] == best.0 && g.slot[k] == best.1 {
                 return;
             }
-            *cell = m;
+            g.t[k] = best.0;
+            g.slot[k] = best.1;
+            let (t, lane) = winner(&g.t);
+            best = (t, g.slot[lane]);
+            node /= LANES;
         }
+        self.root = best;
     }
 
     /// Empties `slot`.
@@ -104,20 +137,14 @@ impl EventQueue {
     /// The time stored in `slot`.
     #[inline]
     pub fn time(&self, slot: usize) -> f64 {
-        self.levels[0][slot / LANES].0[slot % LANES]
+        self.leaves[slot / LANES].0[slot % LANES]
     }
 
     /// The earliest event: its slot and time (time +∞ when the queue is empty); of equal
     /// times, the lowest slot.
     #[inline]
     pub fn peek(&self) -> (usize, f64) {
-        let top = self.levels.len() - 1;
-        let t = self.levels[top][0].min();
-        let mut node = self.levels[top][0].lane_of(t);
-        for l in (0..top).rev() {
-            node = node * LANES + self.levels[l][node].lane_of(t);
-        }
-        (node, t)
+        (self.root.1 as usize, self.root.0)
     }
 }
 
@@ -248,7 +275,17 @@ mod tests {
     }
 
     fn check_against_reference<Q: Queue>() {
-        for (slots, seed) in [(1, 1), (2, 2), (3, 3), (8, 6), (9, 7), (17, 4), (64, 8), (65, 9), (1000, 5)] {
+        for (slots, seed) in [
+            (1, 1),
+            (2, 2),
+            (3, 3),
+            (8, 6),
+            (9, 7),
+            (17, 4),
+            (64, 8),
+            (65, 9),
+            (1000, 5),
+        ] {
             let mut rng = Rng::from_seed(seed);
             let mut q = Q::with_slots(slots);
             let mut r = Reference {

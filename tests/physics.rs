@@ -243,7 +243,7 @@ fn an_engine_rebuilt_from_a_mid_run_state_continues_identically() {
         let s = a.state();
         let mut b = Engine::from_state(
             &config,
-            s.disks.to_vec(),
+            s.disk_states(),
             s.now,
             s.collisions,
             a.dissipated(),

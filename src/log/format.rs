@@ -309,7 +309,7 @@ pub struct Snapshot {
 impl Snapshot {
     /// Builds a snapshot from the engine's state view.
     pub fn from_state(index: u64, s: &crate::observer::StateView) -> Self {
-        Self::from_disks(index, s.now, s.collisions, s.l, s.disks)
+        Self::from_disks(index, s.now, s.collisions, s.l, &s.disk_states())
     }
 
     /// The snapshot at time `time` (after `collisions` collisions) of disks whose

@@ -114,7 +114,7 @@ fn largest_cluster(pos: &[Vec2], l: f64, cutoff: f64) -> usize {
     let bx = PeriodicBox { l };
     let mut grid = CellGrid::new(n, l, cutoff, cutoff);
     for (i, p) in pos.iter().enumerate() {
-        grid.insert(i as u32, grid.index(grid.coord(p.x), grid.coord(p.y)));
+        grid.insert(i as u32, grid.coord(p.x), grid.coord(p.y));
     }
     let mut parent: Vec<u32> = (0..n as u32).collect();
     let c2 = cutoff * cutoff;
