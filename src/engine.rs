@@ -33,6 +33,19 @@ use crate::restitution::Law;
 /// Target cell width in diameters. Wider cells mean fewer crossings but more pairs.
 pub const CELL_TARGET: f64 = 2.0;
 
+/// Asks the CPU to bring `x`'s cache line in (a hint; no effect on results).
+#[inline(always)]
+fn prefetch<T>(x: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch is only a hint to the cache; it reads nothing and cannot fault.
+    unsafe {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        _mm_prefetch::<_MM_HINT_T0>(x as *const T as *const i8);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = x;
+}
+
 /// Direction of a cell crossing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Crossing {
@@ -376,15 +389,17 @@ impl Engine {
             return;
         }
         // The new row or column of neighbour cells, one further in the crossing direction.
-        for k in -1..=1 {
+        let mut cells = [0; 3];
+        for (k, c) in cells.iter_mut().enumerate() {
+            let k = k as i32 - 1;
             let (nx, ny) = if dx != 0 {
                 (cx + dx, cy + k)
             } else {
                 (cx + k, cy + dy)
             };
-            let c = self.cells.index(nx, ny);
-            self.scan_cell(i, c, &mut next);
+            *c = self.cells.index(nx, ny);
         }
+        self.scan_cells(i, &cells, &mut next);
         self.disks[i].next = next;
         let (crossing_t, _) = self.next_crossing(i);
         self.queue.set(i, next.t.min(crossing_t));
@@ -445,16 +460,14 @@ impl Engine {
                     }
                 }
             }
-            for &c in &cells[..k] {
-                self.scan_cell(i, c, &mut next);
-            }
+            self.scan_cells(i, &cells[..k], &mut next);
         } else {
-            for dy in -1..=1 {
-                for dx in -1..=1 {
-                    let c = self.cells.index(cx + dx, cy + dy);
-                    self.scan_cell(i, c, &mut next);
-                }
+            let mut cells = [0; 9];
+            for (k, c) in cells.iter_mut().enumerate() {
+                let (dx, dy) = (k as i32 % 3 - 1, k as i32 / 3 - 1);
+                *c = self.cells.index(cx + dx, cy + dy);
             }
+            self.scan_cells(i, &cells, &mut next);
         }
         self.disks[i].next = next;
         let (crossing_t, _) = self.next_crossing(i);
@@ -496,15 +509,38 @@ impl Engine {
         }
     }
 
-    /// Improves `next` with disk `i`'s collisions with the disks filed in `cell`.
+    /// Improves `next` with disk `i`'s collisions with the disks filed in `cells`. The
+    /// members are gathered first, and their records requested from memory as they are
+    /// found, so that the loads overlap instead of following one another.
     #[inline]
-    fn scan_cell(&self, i: usize, cell: u32, next: &mut Prediction) {
+    fn scan_cells(&self, i: usize, cells: &[u32], next: &mut Prediction) {
+        const BATCH: usize = 64;
+        let mut found = [0u32; BATCH];
+        let mut k = 0;
+        for &c in cells {
+            self.cells.for_each_in(c, |j| {
+                prefetch(&self.disks[j as usize]);
+                found[k] = j;
+                k += 1;
+                if k == BATCH {
+                    self.improve(i, &found, next);
+                    k = 0;
+                }
+            });
+        }
+        self.improve(i, &found[..k], next);
+    }
+
+    /// Improves `next` with disk `i`'s collisions with the disks `others`. The result does
+    /// not depend on their order: equal times go to the lower partner id.
+    #[inline]
+    fn improve(&self, i: usize, others: &[u32], next: &mut Prediction) {
         let now = self.now;
         let di = &self.disks[i].state;
         let (bx, sigma2) = (self.bx, self.sigma2);
-        self.cells.for_each_in(cell, |j| {
+        for &j in others {
             if j as usize == i {
-                return;
+                continue;
             }
             let dj = &self.disks[j as usize].state;
             if let Some(t) = predict_pair(di, dj, &bx, sigma2) {
@@ -519,7 +555,7 @@ impl Engine {
                     };
                 }
             }
-        });
+        }
     }
 
     /// Whether the pair (i, j) is a tangent pass still in force.
