@@ -162,16 +162,19 @@ impl Engine {
             .pos
             .iter()
             .zip(&init.vel)
-            .map(|(p, v)| DiskState {
-                x: p.x,
-                y: p.y,
-                vx: v.x,
-                vy: v.y,
-                t: 0.0,
-                count: 0,
+            .map(|(p, v)| Disk {
+                state: DiskState {
+                    x: p.x,
+                    y: p.y,
+                    vx: v.x,
+                    vy: v.y,
+                    t: 0.0,
+                    count: 0,
+                },
+                next: Prediction::NONE,
             })
             .collect();
-        Self::from_state(config, disks, 0.0, 0, 0.0)
+        Self::from_records(config, disks, 0.0, 0, 0.0)
     }
 
     /// An engine that continues from `disks` (reference states, by id) at time `now`,
@@ -181,6 +184,23 @@ impl Engine {
     pub fn from_state(
         config: &Config,
         disks: Vec<DiskState>,
+        now: f64,
+        collisions: u64,
+        dissipated: f64,
+    ) -> Self {
+        let disks = disks
+            .into_iter()
+            .map(|state| Disk {
+                state,
+                next: Prediction::NONE,
+            })
+            .collect();
+        Self::from_records(config, disks, now, collisions, dissipated)
+    }
+
+    fn from_records(
+        config: &Config,
+        disks: Vec<Disk>,
         now: f64,
         collisions: u64,
         dissipated: f64,
@@ -200,13 +220,7 @@ impl Engine {
             law: config.restitution,
             n,
             now,
-            disks: disks
-                .into_iter()
-                .map(|state| Disk {
-                    state,
-                    next: Prediction::NONE,
-                })
-                .collect(),
+            disks,
             cells,
             skips: Vec::new(),
             queue: EventQueue::new(n + 2),

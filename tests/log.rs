@@ -134,3 +134,21 @@ fn foreign_and_empty_files_are_refused() {
         .to_string();
     assert!(err.contains("another program"), "{err}");
 }
+
+#[test]
+fn snapshots_encoded_from_the_engine_equal_the_decoded_form() {
+    use granlog::log::Snapshot;
+    let config = small(500, 0.2, Law::PAPER, 5.0, 31);
+    let sim = granlog::run::Simulation::new(&config).unwrap();
+    let mut engine = sim.engine().clone();
+    for _ in 0..3000 {
+        engine.next_event();
+    }
+    let state = engine.state();
+    let (mut direct, mut via) = (Vec::new(), Vec::new());
+    Snapshot::encode_state(4, &state, &mut direct);
+    let snap = Snapshot::from_state(4, &state);
+    snap.encode(&mut via);
+    assert_eq!(direct, via);
+    assert_eq!(Snapshot::decode(&direct).unwrap(), snap);
+}

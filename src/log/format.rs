@@ -348,17 +348,29 @@ impl Snapshot {
             .collect()
     }
 
+    /// Encodes the snapshot of `state` into `out` (cleared first) straight from the
+    /// engine's records, byte for byte what `from_state(index, state).encode(out)` gives,
+    /// without the copy (the recorder's way: one buffer of 60 bytes per disk).
+    pub fn encode_state(index: u64, s: &crate::observer::StateView, out: &mut Vec<u8>) {
+        let n = s.len();
+        snapshot_header(out, n, s.collisions, s.now, index);
+        let bx = crate::geometry::PeriodicBox { l: s.l };
+        let at = |k: usize| s.disk(k).position_at(s.now);
+        put_planes(out, n, |k| bx.wrap(at(k).x).to_le_bytes());
+        put_planes(out, n, |k| bx.wrap(at(k).y).to_le_bytes());
+        put_planes(out, n, |k| s.disk(k).vx.to_le_bytes());
+        put_planes(out, n, |k| s.disk(k).vy.to_le_bytes());
+        put_planes(out, n, |k| s.disk(k).x.to_le_bytes());
+        put_planes(out, n, |k| s.disk(k).y.to_le_bytes());
+        put_planes(out, n, |k| s.disk(k).t.to_le_bytes());
+        put_planes(out, n, |k| s.disk(k).count.to_le_bytes());
+    }
+
     /// Encodes into `out` (cleared first), per `schemas/granlog.Snapshot.v2.json`: every
     /// column byte-shuffled.
     pub fn encode(&self, out: &mut Vec<u8>) {
         let n = self.vx.len();
-        out.clear();
-        out.reserve(SNAPSHOT_HEADER + n * 60);
-        out.extend_from_slice(&LAYOUT.to_le_bytes());
-        out.extend_from_slice(&(n as u32).to_le_bytes());
-        out.extend_from_slice(&self.collisions.to_le_bytes());
-        out.extend_from_slice(&self.time.to_le_bytes());
-        out.extend_from_slice(&self.index.to_le_bytes());
+        snapshot_header(out, n, self.collisions, self.time, self.index);
         for col in [
             &self.x,
             &self.y,
@@ -426,6 +438,17 @@ impl Snapshot {
             n_coll,
         })
     }
+}
+
+/// Clears `out` and writes a snapshot header, with room for the columns.
+fn snapshot_header(out: &mut Vec<u8>, n: usize, collisions: u64, time: f64, index: u64) {
+    out.clear();
+    out.reserve(SNAPSHOT_HEADER + n * 60);
+    out.extend_from_slice(&LAYOUT.to_le_bytes());
+    out.extend_from_slice(&(n as u32).to_le_bytes());
+    out.extend_from_slice(&collisions.to_le_bytes());
+    out.extend_from_slice(&time.to_le_bytes());
+    out.extend_from_slice(&index.to_le_bytes());
 }
 
 /// Appends `n` values of `W` little-endian bytes each, byte-shuffled: byte 0 of every

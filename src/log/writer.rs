@@ -39,7 +39,8 @@ enum Message {
     },
     Collisions(CollisionBatch),
     Sample(EnergySample),
-    Snapshot(Box<Snapshot>),
+    /// An encoded snapshot and its time.
+    Snapshot(Vec<u8>, f64),
     Finish(Box<RunEnd>),
 }
 
@@ -169,9 +170,9 @@ impl Observer for Recorder {
     fn snapshot(&mut self, index: u64, state: &StateView) -> Result<()> {
         // Every collision before the snapshot is in the file before it.
         self.send_batch()?;
-        self.send(Message::Snapshot(Box::new(Snapshot::from_state(
-            index, state,
-        ))))
+        let mut bytes = Vec::new();
+        Snapshot::encode_state(index, state, &mut bytes);
+        self.send(Message::Snapshot(bytes, state.now))
     }
 
     fn finish(&mut self, end: &RunEnd) -> Result<()> {
@@ -290,13 +291,10 @@ impl LogWriter {
                     }
                 }
                 Message::Sample(s) => self.write_json(self.channels.energy, s.t, &s)?,
-                Message::Snapshot(snap) => {
-                    let mut buf = std::mem::take(&mut self.buf);
-                    snap.encode(&mut buf);
-                    let t = log_time(snap.time);
-                    let written = self.write(self.channels.snapshots, t, t, &buf);
-                    self.buf = buf;
-                    written?;
+                Message::Snapshot(bytes, time) => {
+                    let t = log_time(time);
+                    self.write(self.channels.snapshots, t, t, &bytes)?;
+                    drop(bytes);
                     // What is recorded so far survives a kill; and on the disk too.
                     self.close_chunk()?;
                     self.file.sync_data().map_err(|error| Error::Io {
