@@ -26,11 +26,26 @@ pub struct DiffOptions {
     pub abs: f64,
     /// Fields not compared: collision fields (`t`, `i`, `j`, `g`, `eps`), energy-sample
     /// fields (`events`, `temperature`, …), snapshot columns (`x`, `vx`, …) or `/run`
-    /// keys (`start.version`, `start.config.seed`, `end.events`, …).
+    /// keys (`start.version`, `start.config.seed`, `end.events`, …; a key also leaves out
+    /// everything below it, e.g. `end.checks`).
     pub ignore: BTreeSet<String>,
 }
 
 impl DiffOptions {
+    /// Whether the `/run` key `key` (dotted) is left out, itself or through a parent.
+    fn ignores_key(&self, key: &str) -> bool {
+        let mut k = key;
+        loop {
+            if self.ignore.contains(k) {
+                return true;
+            }
+            match k.rfind('.') {
+                Some(at) => k = &k[..at],
+                None => return false,
+            }
+        }
+    }
+
     fn close(&self, a: f64, b: f64) -> bool {
         a.to_bits() == b.to_bits() || (a - b).abs() <= self.abs.max(self.rel * a.abs().max(b.abs()))
     }
@@ -213,7 +228,7 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                     flatten(&kind(&vb), &vb, &mut fb);
                     let keys: BTreeSet<&String> = fa.keys().chain(fb.keys()).collect();
                     for k in keys {
-                        if options.ignore.contains(k.as_str()) {
+                        if options.ignores_key(k) {
                             continue;
                         }
                         let (x, y) = (fa.get(k), fb.get(k));

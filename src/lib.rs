@@ -6,7 +6,7 @@
 //!   collision rule), [`theory`] (Haff, Enskog, g2);
 //! - the simulation: [`init`] (initial state), [`engine`] (the only code that mutates
 //!   state), [`queue`] (event queue), [`cells`] (cell grid), [`run`] (one experiment with
-//!   its schedules and stop conditions);
+//!   its schedules and stop conditions), [`check`] (long-run invariants);
 //! - the output: [`observer`] (what observers see), [`log`] (MCAP format, recorder,
 //!   reader), [`progress`] (the progress line);
 //! - the analysis, from the log alone: [`replay`] (exact reconstruction and verification),
@@ -14,6 +14,7 @@
 //!   [`render`] (snapshot pictures and plots), [`diff`] (two logs compared).
 
 pub mod cells;
+pub mod check;
 pub mod collision;
 pub mod config;
 pub mod diff;

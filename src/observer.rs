@@ -133,6 +133,11 @@ pub enum StopReason {
     ObserverError,
     /// Inelastic collapse: collisions pile up while simulated time stands still.
     InelasticCollapse,
+    /// An invariant check failed (`granlog run --check-every`); see `checks.failure`.
+    CheckFailed,
+    /// The run never finished (killed, crashed, disk full); `granlog recover` closed its
+    /// log with what was readable (see `recovered`).
+    Recovered,
 }
 
 /// The end of a run.
@@ -158,6 +163,27 @@ pub struct RunEnd {
     pub snapshots: u64,
     /// Energy samples taken.
     pub samples: u64,
+    /// The signal that interrupted the run (`SIGINT`, `SIGTERM`), if one did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub signal: Option<String>,
+    /// What the invariant checks found, if they ran (`granlog run --check-every`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checks: Option<crate::check::CheckReport>,
+    /// Set in a log closed by `granlog recover`: where it came from and what was lost.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recovered: Option<Recovered>,
+}
+
+/// How a log was recovered from an unfinished one.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Recovered {
+    /// The unfinished log.
+    pub from: String,
+    /// What the reader found wrong where the readable part ends ("" if only the
+    /// footer was missing).
+    pub damage: String,
+    /// Bytes of the unfinished file after the last readable chunk (lost).
+    pub bytes_lost: u64,
 }
 
 /// Derived parameters of the run, fixed at the start.

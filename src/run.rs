@@ -2,9 +2,11 @@
 //! sample, snapshot and stop schedules, feeds every executed event to the observer, and
 //! ends on the first stop condition reached.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
+use crate::check::Checker;
 use crate::config::Config;
 use crate::engine::{Engine, Event, Scheduled};
 use crate::error::Error;
@@ -55,11 +57,15 @@ impl CollapseWatch {
     }
 }
 
-/// External controls of a run.
+/// External controls of a run: nothing here reaches the log's records.
 #[derive(Debug, Default)]
 pub struct Control {
-    /// Set (e.g. by a signal handler) to end the run cleanly at the next poll.
-    pub interrupt: AtomicBool,
+    /// Set (e.g. by a signal handler) to end the run cleanly at the next poll: the
+    /// number of the signal that asked (any non-zero value stops the run).
+    pub interrupt: Arc<AtomicUsize>,
+    /// Check the invariants every this many collisions ([`check_state`]); a failed
+    /// check ends the run (stop reason `check_failed`).
+    pub check_every: Option<u64>,
 }
 
 /// The merged linear and logarithmic sample grids.
@@ -252,6 +258,8 @@ fn run_engine<O: Observer>(
     let mut last_snapshot_collisions = None;
     let mut collapse = CollapseWatch::new(n, c0, now);
     let mut samples = 0u64;
+    let check_every = control.check_every.filter(|&k| k > 0);
+    let mut checker = check_every.map(|k| Checker::new(&engine, config.sigma, config.mass, k));
 
     let mut derived = engine.derived(config);
     let first_snapshot = resumed_from.as_ref().map_or(0, |r| r.1);
@@ -282,6 +290,11 @@ fn run_engine<O: Observer>(
                             while snapshot_mark(snap_k, every, n) <= c {
                                 snap_k += 1;
                             }
+                        }
+                    }
+                    if let (Some(k), Some(checker)) = (check_every, checker.as_mut()) {
+                        if c % k == 0 && checker.check(&engine, c).is_err() {
+                            return Ok(StopReason::CheckFailed);
                         }
                     }
                     if c >= stop_collisions {
@@ -321,6 +334,15 @@ fn run_engine<O: Observer>(
         Err(e) => (StopReason::ObserverError, Some(e)),
     };
     let counters = engine.counters();
+    // A last check of the final state, unless a check already failed.
+    let mut stop_reason = stop_reason;
+    if let Some(checker) = checker.as_mut() {
+        if stop_reason != StopReason::CheckFailed
+            && checker.check(&engine, counters.collisions).is_err()
+        {
+            stop_reason = StopReason::CheckFailed;
+        }
+    }
     if error.is_none() {
         let end_sample = (|| -> Result<()> {
             observer.sample(&take_sample(&engine, n, "end"))?;
@@ -348,6 +370,11 @@ fn run_engine<O: Observer>(
         dissipated: engine.dissipated(),
         snapshots,
         samples,
+        signal: (stop_reason == StopReason::Interrupted)
+            .then(|| signal_name(control.interrupt.load(Ordering::Relaxed)))
+            .flatten(),
+        checks: checker.map(|c| c.report().clone()),
+        recovered: None,
     };
     let finished = observer.finish(&end);
     match error {
@@ -356,8 +383,18 @@ fn run_engine<O: Observer>(
     }
 }
 
+/// The name of a stopping signal, by number (as [`Control::interrupt`] holds it).
+fn signal_name(number: usize) -> Option<String> {
+    match number {
+        0 => None,
+        2 => Some("SIGINT".into()),
+        15 => Some("SIGTERM".into()),
+        k => Some(format!("signal {k}")),
+    }
+}
+
 fn poll(config: &Config, control: &Control, started: &Instant) -> Option<StopReason> {
-    if control.interrupt.load(Ordering::Relaxed) {
+    if control.interrupt.load(Ordering::Relaxed) != 0 {
         return Some(StopReason::Interrupted);
     }
     match config.stop.wall_limit_s {

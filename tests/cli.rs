@@ -181,10 +181,11 @@ fn no_record_writes_nothing() {
     assert!(std::fs::read_dir(&dir).unwrap().next().is_none());
 }
 
+/// Starts a long run, sends it `signal` once it is going, and checks that the log it
+/// leaves is finalized, marked interrupted by that signal, and verifies.
 #[cfg(unix)]
-#[test]
-fn sigint_finishes_the_log() {
-    let dir = temp_dir("sigint");
+fn signal_finishes_the_log(signal: &str, exit: i32) {
+    let dir = temp_dir(&format!("signal-{signal}"));
     let mut child = Command::new(env!("CARGO_BIN_EXE_granlog"))
         .args([
             "run",
@@ -202,17 +203,79 @@ fn sigint_finishes_the_log() {
         .unwrap();
     std::thread::sleep(std::time::Duration::from_millis(700));
     let killed = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
+        .args([&format!("-{signal}"), &child.id().to_string()])
         .status()
         .unwrap();
     assert!(killed.success());
     let status = child.wait().unwrap();
-    assert_eq!(status.code(), Some(130));
+    assert_eq!(status.code(), Some(exit));
     let o = granlog(&["info", "i.mcap", "--json"], &dir);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["complete"], true, "{v}");
     assert_eq!(v["end"]["stop_reason"], "interrupted");
+    assert_eq!(v["end"]["signal"], format!("SIG{signal}"));
     assert!(v["collisions"].as_u64().unwrap() > 0);
+    let o = granlog(&["replay", "i.mcap", "--verify"], &dir);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+}
+
+#[cfg(unix)]
+#[test]
+fn sigint_finishes_the_log() {
+    signal_finishes_the_log("INT", 130);
+}
+
+#[cfg(unix)]
+#[test]
+fn sigterm_finishes_the_log() {
+    signal_finishes_the_log("TERM", 143);
+}
+
+#[test]
+fn checked_runs_pass_and_record_the_same_log() {
+    let dir = temp_dir("checked");
+    let flags = ["--n", "500", "--eta", "0.3", "--until-cpp", "40", "-q"];
+    let o = granlog(
+        &[&["run", "--out", "plain.mcap"], &flags[..]].concat(),
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let o = granlog(
+        &[
+            &["run", "--out", "checked.mcap", "--check-every", "1000"],
+            &flags[..],
+        ]
+        .concat(),
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("checks: 11 passed"), "{out}");
+    // The records are the same; only the end message tells about the checks.
+    let o = granlog(&["diff", "plain.mcap", "checked.mcap"], &dir);
+    assert_eq!(o.status.code(), Some(1));
+    let o = granlog(
+        &[
+            "diff",
+            "plain.mcap",
+            "checked.mcap",
+            "--ignore",
+            "end.checks",
+        ],
+        &dir,
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    let o = granlog(&["info", "checked.mcap", "--json"], &dir);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["end"]["checks"]["passed"], 11, "{v}");
+    assert!(v["end"]["checks"]["failure"].is_null());
+    let o = granlog(&["run", "--no-record", "--check-every", "0"], &dir);
+    assert_eq!(o.status.code(), Some(2));
 }
 
 #[test]

@@ -303,3 +303,40 @@ fn a_grazing_pair_that_never_approaches_does_not_hang_the_engine() {
     }
     panic!("the engine is stuck at t = {}", e.now());
 }
+
+#[test]
+fn the_checker_finds_an_overlap_and_energy_that_does_not_add_up() {
+    use granlog::check::Checker;
+    use granlog::collision::DiskState;
+    let config = small(4, 0.05, Law::Elastic, 10.0, 1);
+    let disk = |x: f64, y: f64, vx: f64| DiskState {
+        x,
+        y,
+        vx,
+        vy: 0.0,
+        t: 0.0,
+        count: 0,
+    };
+    // Two disks overlapping by 1 % and flying apart: the engine never collides them.
+    let disks = vec![
+        disk(1.0, 1.0, -0.1),
+        disk(1.99, 1.0, 0.1),
+        disk(5.0, 5.0, 0.0),
+        disk(5.0, 3.0, 0.0),
+    ];
+    let engine = Engine::from_state(&config, disks.clone(), 0.0, 0, 0.0);
+    let mut checker = Checker::new(&engine, 1.0, 1.0, 1);
+    let failure = checker.check(&engine, 0).unwrap_err();
+    assert!(failure.contains("disks 0 and 1 overlap"), "{failure}");
+    assert_eq!(checker.report().passed, 0);
+    // Apart, they pass; an engine claiming energy it never had does not.
+    let mut apart = disks;
+    apart[1].x = 2.5;
+    let engine = Engine::from_state(&config, apart.clone(), 0.0, 0, 0.0);
+    let mut checker = Checker::new(&engine, 1.0, 1.0, 1);
+    checker.check(&engine, 0).unwrap();
+    assert_eq!(checker.report().passed, 1);
+    let claimed = Engine::from_state(&config, apart, 0.0, 0, 1e-3);
+    let failure = checker.check(&claimed, 0).unwrap_err();
+    assert!(failure.contains("energy bookkeeping"), "{failure}");
+}

@@ -1,7 +1,8 @@
 //! `granlog`: record and re-analyse event-driven simulations of granular gases.
 //!
 //! Thin: parses arguments, calls the library, renders, and maps the outcome to an exit
-//! code in one place: 0 ok, 1 "differs"/"failed check", 2 error, 130 interrupted.
+//! code in one place: 0 ok, 1 "differs"/"failed check", 2 error, 130 / 143 interrupted by
+//! SIGINT / SIGTERM.
 
 mod bench;
 mod diff;
@@ -49,8 +50,8 @@ enum Command {
 pub enum Outcome {
     /// Success.
     Ok,
-    /// The run was interrupted but its log is finalized.
-    Interrupted,
+    /// The run was interrupted but its log is finalized: exit 130 (SIGINT) or 143 (SIGTERM).
+    Interrupted(u8),
     /// A check failed or a comparison found differences.
     Failed,
 }
@@ -91,7 +92,7 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(Outcome::Ok) => ExitCode::SUCCESS,
-        Ok(Outcome::Interrupted) => ExitCode::from(130),
+        Ok(Outcome::Interrupted(code)) => ExitCode::from(code),
         Ok(Outcome::Failed) => ExitCode::from(1),
         Err(e) => {
             eprintln!("granlog: {e}");

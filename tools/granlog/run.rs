@@ -99,6 +99,11 @@ pub struct RunArgs {
     /// Print the run's summary as one JSON object (for scripts and `granlog bench`).
     #[arg(long)]
     json: bool,
+    /// Check the invariants every K collisions and at the end, by brute force: no two
+    /// disks overlap, energy bookkeeping and momentum hold (to 1e-9). A failed check
+    /// ends the run (log finalized, exit 1). The log is the same as without checks.
+    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..))]
+    check_every: Option<u64>,
 }
 
 fn law_from_args(args: &RunArgs, current: Law) -> Result<Law> {
@@ -301,16 +306,11 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
             ));
         }
     }
-    let control = Arc::new(Control::default());
-    {
-        let control = Arc::clone(&control);
-        // If a handler cannot be installed the run still works; Ctrl-C then kills it.
-        let _ = ctrlc::set_handler(move || {
-            control
-                .interrupt
-                .store(true, std::sync::atomic::Ordering::Relaxed)
-        });
-    }
+    let control = Control {
+        check_every: args.check_every,
+        ..Control::default()
+    };
+    install_signal_handlers(&control);
     let started = Instant::now();
     let sim = match &args.resume {
         None => Simulation::new(&config)?,
@@ -349,7 +349,21 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
         print!("{}", render_summary(&config, &end, wall, log));
     }
     match end.stop_reason {
-        StopReason::Interrupted => Ok(Outcome::Interrupted),
+        StopReason::Interrupted => Ok(Outcome::Interrupted(
+            if end.signal.as_deref() == Some("SIGTERM") {
+                143
+            } else {
+                130
+            },
+        )),
+        StopReason::CheckFailed => {
+            let failure = end.checks.as_ref().and_then(|c| c.failure.clone());
+            eprintln!(
+                "granlog: check failed: {}; the log holds everything up to there",
+                failure.unwrap_or_default()
+            );
+            Ok(Outcome::Failed)
+        }
         StopReason::InelasticCollapse => Err(Error::Physics(format!(
             "inelastic collapse at t = {:.6e}: collisions pile up while time stands still; \
                  the log holds everything up to there; use the TC model (--tc) or a larger eps",
@@ -357,6 +371,23 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
         ))),
         _ => Ok(Outcome::Ok),
     }
+}
+
+/// SIGINT and SIGTERM end the run cleanly, with a finalized log (a second one kills at
+/// once); SIGXFSZ is caught, so a file-size limit makes writes fail with an error the
+/// recorder reports instead of killing the process. If a handler cannot be installed
+/// the run still works; the signal then acts as usual.
+fn install_signal_handlers(control: &Control) {
+    use signal_hook::consts::{SIGINT, SIGTERM, SIGXFSZ};
+    use signal_hook::flag;
+    use std::sync::atomic::AtomicBool;
+    let asked = Arc::new(AtomicBool::new(false));
+    for sig in [SIGINT, SIGTERM] {
+        let _ = flag::register_conditional_shutdown(sig, 128 + sig, Arc::clone(&asked));
+        let _ = flag::register(sig, Arc::clone(&asked));
+        let _ = flag::register_usize(sig, Arc::clone(&control.interrupt), sig as usize);
+    }
+    let _ = flag::register(SIGXFSZ, Arc::new(AtomicBool::new(false)));
 }
 
 /// Peak resident memory of this process in bytes (Linux), if known.
@@ -445,6 +476,17 @@ fn render_summary(
             size as f64 / (end.collisions.max(1)) as f64,
             end.snapshots,
             end.samples,
+        );
+    }
+    if let Some(checks) = &end.checks {
+        s += &format!(
+            "checks: {} passed (every {} collisions and at the end): closest pair {:.12} diameters, \
+             energy error {:.2e}, momentum error {:.2e}\n",
+            checks.passed,
+            checks.every,
+            checks.min_distance,
+            checks.max_energy_error,
+            checks.max_momentum_error
         );
     }
     if let Some(rss) = peak_rss() {
