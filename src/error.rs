@@ -48,6 +48,14 @@ pub enum Error {
     },
     /// The physics cannot go on (e.g. inelastic collapse); what was recorded is kept.
     Physics(String),
+    /// Recording stopped mid-run (e.g. the disk is full); the file keeps what was
+    /// written before.
+    Recording {
+        /// The log.
+        path: PathBuf,
+        /// Why (the underlying error's text).
+        message: String,
+    },
     /// A program granlog started (e.g. a benchmark run) failed.
     Child {
         /// The command line.
@@ -108,6 +116,13 @@ impl fmt::Display for Error {
             Error::Mcap { path, message } => write!(f, "{}: MCAP error: {message}", path.display()),
             Error::Physics(message) => write!(f, "{message}"),
             Error::Child { command, message } => write!(f, "`{command}` failed: {message}"),
+            Error::Recording { path, message } => write!(
+                f,
+                "{}: recording stopped: {message}; the file keeps what was written before \
+                 (`granlog recover {} NEW.mcap` finalizes a copy)",
+                path.display(),
+                path.display()
+            ),
             Error::BadLog { path, message } => {
                 write!(
                     f,

@@ -182,8 +182,6 @@ pub struct Recovered {
     /// What the reader found wrong where the readable part ends ("" if only the
     /// footer was missing).
     pub damage: String,
-    /// Bytes of the unfinished file after the last readable chunk (lost).
-    pub bytes_lost: u64,
 }
 
 /// Derived parameters of the run, fixed at the start.

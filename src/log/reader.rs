@@ -50,6 +50,8 @@ pub struct LogMessage<'a> {
     pub topic: Topic,
     /// MCAP log time (simulated time in ns).
     pub log_time: u64,
+    /// MCAP publish time (for `/collisions`: the last record's time in ns).
+    pub publish_time: u64,
     /// The message bytes.
     pub data: &'a [u8],
 }
@@ -217,6 +219,7 @@ pub fn read_log(
                         let msg = LogMessage {
                             topic,
                             log_time: header.log_time,
+                            publish_time: header.publish_time,
                             data: &data,
                         };
                         account(&mut summary, &msg).map_err(|m| Error::bad_log(path, m))?;

@@ -20,6 +20,7 @@ use std::thread::JoinHandle;
 use mcap::records::{MessageHeader, Metadata};
 
 use super::format::*;
+use super::reader::{LogMessage, Topic};
 use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::observer::{CollisionEvent, Derived, EnergySample, Observer, RunEnd, StateView};
@@ -83,10 +84,18 @@ impl Recorder {
     /// The writer thread's result, once it has stopped.
     fn join(&mut self) -> Result<()> {
         self.to_writer = None;
+        let recording = |message: String| Error::Recording {
+            path: self.path.clone(),
+            message,
+        };
         match self.thread.take() {
-            Some(t) => t
-                .join()
-                .unwrap_or_else(|_| Err(Error::bad_log(&self.path, "the writer thread panicked"))),
+            Some(t) => match t.join() {
+                Ok(Ok(())) => Ok(()),
+                Ok(Err(Error::Io { error, .. })) => Err(recording(error.to_string())),
+                Ok(Err(Error::Mcap { message, .. })) => Err(recording(message)),
+                Ok(Err(e)) => Err(e),
+                Err(_) => Err(recording("the writer thread panicked".into())),
+            },
             None => Err(Error::bad_log(
                 &self.path,
                 "the recorder already stopped after an error",
@@ -179,6 +188,71 @@ impl Observer for Recorder {
         self.send_batch()?;
         self.send(Message::Finish(Box::new(end.clone())))?;
         self.join()
+    }
+}
+
+/// Writes a log from another log's messages, synchronously (for `granlog recover`): the
+/// same settings and channels as a recording, the messages given verbatim.
+pub struct LogCopy {
+    w: LogWriter,
+}
+
+impl LogCopy {
+    /// Creates the file; without `force` an existing file is refused.
+    pub fn create(path: &Path, force: bool) -> Result<Self> {
+        Ok(LogCopy {
+            w: LogWriter::create(path, force)?,
+        })
+    }
+
+    /// Writes the MCAP Metadata record `granlog`.
+    pub fn metadata(&mut self, metadata: BTreeMap<String, String>) -> Result<()> {
+        let result = self.w.writer.write_metadata(&Metadata {
+            name: METADATA_NAME.into(),
+            metadata,
+        });
+        result.map_err(|e| self.w.mcap_err(e))
+    }
+
+    /// Copies one message.
+    pub fn message(&mut self, m: &LogMessage) -> Result<()> {
+        let channel = match m.topic {
+            Topic::Run => self.w.channels.run,
+            Topic::Collisions => self.w.channels.collisions,
+            Topic::Energy => self.w.channels.energy,
+            Topic::Snapshots => self.w.channels.snapshots,
+        };
+        self.w.write(channel, m.log_time, m.publish_time, m.data)?;
+        match m.topic {
+            Topic::Collisions => {
+                self.w.batches_in_chunk += 1;
+                if self.w.batches_in_chunk >= CHUNK_BATCHES {
+                    self.w.close_chunk()?;
+                }
+                Ok(())
+            }
+            Topic::Snapshots => self.w.close_chunk(),
+            _ => Ok(()),
+        }
+    }
+
+    /// Writes `end` as the `/run` end message (if given) and finalizes the file.
+    pub fn finish(mut self, end: Option<&RunEnd>) -> Result<()> {
+        match end {
+            Some(end) => self.w.finish(end),
+            None => {
+                let result = self.w.writer.finish();
+                result.map_err(|e| self.w.mcap_err(e))?;
+                let file = self.w.writer.into_inner();
+                file.into_inner()
+                    .map_err(|e| e.into_error())
+                    .and_then(|f| f.sync_all())
+                    .map_err(|error| Error::Io {
+                        path: self.w.path.clone(),
+                        error,
+                    })
+            }
+        }
     }
 }
 
@@ -309,9 +383,16 @@ impl LogWriter {
     }
 
     fn mcap_err(&self, e: mcap::McapError) -> Error {
-        Error::Mcap {
-            path: self.path.clone(),
-            message: e.to_string(),
+        match e {
+            // The operating system's words ("No space left on device") say it best.
+            mcap::McapError::Io(error) => Error::Io {
+                path: self.path.clone(),
+                error,
+            },
+            e => Error::Mcap {
+                path: self.path.clone(),
+                message: e.to_string(),
+            },
         }
     }
 

@@ -98,6 +98,22 @@ pub fn rewrite(
     dst: &std::path::Path,
     mut edit: impl FnMut(&mut granlog::log::CollisionBatch),
 ) {
+    rewrite_messages(src, dst, |topic, data| {
+        if topic == "/collisions" {
+            let mut b = granlog::log::CollisionBatch::decode(data).unwrap();
+            edit(&mut b);
+            b.encode(data);
+        }
+    })
+}
+
+/// Copies the MCAP log `src` to `dst`, passing every message's bytes through `edit`
+/// with its topic.
+pub fn rewrite_messages(
+    src: &std::path::Path,
+    dst: &std::path::Path,
+    mut edit: impl FnMut(&str, &mut Vec<u8>),
+) {
     let bytes = std::fs::read(src).unwrap();
     let file = std::io::BufWriter::new(std::fs::File::create(dst).unwrap());
     let mut w = mcap::WriteOptions::new()
@@ -106,13 +122,9 @@ pub fn rewrite(
         .unwrap();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let mut m = m.unwrap();
-        if m.channel.topic == "/collisions" {
-            let mut b = granlog::log::CollisionBatch::decode(&m.data).unwrap();
-            edit(&mut b);
-            let mut buf = Vec::new();
-            b.encode(&mut buf);
-            m.data = std::borrow::Cow::Owned(buf);
-        }
+        let mut data = m.data.to_vec();
+        edit(&m.channel.topic, &mut data);
+        m.data = std::borrow::Cow::Owned(data);
         w.write(&m).unwrap();
     }
     w.finish().unwrap();

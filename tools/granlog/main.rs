@@ -7,6 +7,7 @@
 mod bench;
 mod diff;
 mod info;
+mod recover;
 mod render;
 mod replay;
 mod run;
@@ -42,6 +43,9 @@ enum Command {
     Render(render::RenderArgs),
     /// Compare two logs: exit 0 equal (within tolerance), 1 different, 2 error.
     Diff(diff::DiffArgs),
+    /// Copy what is readable of an unfinished log (killed run, full disk) into a
+    /// finalized one, and say what was lost.
+    Recover(recover::RecoverArgs),
     /// Measure speed, log size and memory (several runs per case, medians).
     Bench(bench::BenchArgs),
 }
@@ -88,6 +92,7 @@ fn main() -> ExitCode {
         Command::Stats(args) => stats::stats(args),
         Command::Render(args) => render::render(args),
         Command::Diff(args) => diff::diff(args),
+        Command::Recover(args) => recover::recover(args),
         Command::Bench(args) => bench::bench(args),
     };
     match result {

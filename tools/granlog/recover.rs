@@ -1,0 +1,55 @@
+//! `granlog recover IN OUT`: turn an unfinished log into a finalized one.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use granlog::log::recover::{recover as recover_log, Recovery};
+use granlog::Result;
+
+use crate::Outcome;
+
+#[derive(Args)]
+pub struct RecoverArgs {
+    /// The unfinished log (left untouched).
+    input: PathBuf,
+    /// The finalized copy to write.
+    output: PathBuf,
+    /// Overwrite OUTPUT if it exists.
+    #[arg(long)]
+    force: bool,
+}
+
+pub fn recover(args: RecoverArgs) -> Result<Outcome> {
+    match recover_log(&args.input, &args.output, args.force)? {
+        Recovery::AlreadyComplete => {
+            println!(
+                "{} is complete (finalized, with its end message): nothing to recover",
+                args.input.display()
+            );
+        }
+        Recovery::Recovered(r) => {
+            println!(
+                "{}: {} collision records (run indices {}..{}), {} snapshots, {} energy samples, \
+                 up to t = {}",
+                args.output.display(),
+                r.collisions,
+                r.first_collision,
+                r.first_collision + r.collisions,
+                r.snapshots,
+                r.samples,
+                r.last_time
+            );
+            if !r.damage.is_empty() {
+                println!("the unfinished log ends in damage: {}", r.damage);
+            }
+            println!("lost: {}", r.lost());
+            if r.end_written {
+                println!("end message written: stop_reason recovered");
+            } else {
+                println!("the run's own end message was there; only the file was unfinished");
+            }
+        }
+    }
+    Ok(Outcome::Ok)
+}
