@@ -316,6 +316,12 @@ impl Engine {
         StateView::new(self.now, self.bx.l, self.counters.collisions, &self.disks)
     }
 
+    /// Whether no disk has any event left (all at rest): only scheduled events remain.
+    /// O(N); for the driver's occasional look.
+    pub fn idle(&self) -> bool {
+        (0..self.n).all(|i| self.queue.time(i) == f64::INFINITY)
+    }
+
     /// Schedules (or, with +∞, cancels) a non-disk event.
     pub fn schedule(&mut self, what: Scheduled, t: f64) {
         debug_assert!(t >= self.now);

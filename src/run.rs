@@ -314,6 +314,10 @@ fn run_engine<O: Observer>(
                     }
                 }
                 Event::Scheduled(Scheduled::Sample) => {
+                    // Nothing moves (e.g. T0 = 0): nothing ever will.
+                    if engine.idle() {
+                        return Ok(StopReason::NoEvents);
+                    }
                     let label = grid.advance(engine.now());
                     observer.sample(&take_sample(&engine, n, label))?;
                     samples += 1;

@@ -47,6 +47,12 @@ fn bad_input_gives_one_line_and_exit_2_and_no_file() {
         &["--n", "abc"],
         &["--n", "4000000000"], // far more memory than any test machine has
         &["--t0", "inf"],
+        &["--t0", "-1"],
+        &["--eta", "inf"],
+        &["--g-star", "NaN"],
+        &["--until-time", "-5"],
+        &["--wall-limit", "NaN"],
+        &["--check-every", "0"],
         &["--until-cpp", "NaN"],
         &["--law", "elastic", "--eps", "0.5"],
         &["--law", "viscoelastic", "--beta", "10"],
@@ -445,4 +451,84 @@ fn inelastic_collapse_is_detected_and_the_log_kept() {
         &dir,
     );
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+}
+
+#[test]
+fn an_output_equal_to_an_input_log_is_refused_and_the_input_kept() {
+    let dir = temp_dir("same-output");
+    let o = granlog(&[&["run", "--out", "a.mcap"], QUICK].concat(), &dir);
+    assert_eq!(o.status.code(), Some(0));
+    let before = std::fs::read(dir.join("a.mcap")).unwrap();
+    for args in [
+        &[
+            "run",
+            "--resume",
+            "a.mcap",
+            "--out",
+            "a.mcap",
+            "--until-cpp",
+            "10",
+            "--force",
+        ][..],
+        &[
+            "run",
+            "--resume",
+            "a.mcap",
+            "--out",
+            "./a.mcap",
+            "--until-cpp",
+            "10",
+            "--force",
+        ],
+        &["run", "--from", "a.mcap", "--out", "a.mcap", "--force"],
+        &["recover", "a.mcap", "a.mcap", "--force"],
+    ] {
+        let o = granlog(args, &dir);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert_eq!(stderr(&o).lines().count(), 1, "{args:?}: {}", stderr(&o));
+        assert_eq!(
+            std::fs::read(dir.join("a.mcap")).unwrap(),
+            before,
+            "{args:?}"
+        );
+    }
+}
+
+#[test]
+fn disks_at_rest_end_the_run_at_once() {
+    // T0 = 0: nothing moves, nothing ever will; the run ends (no_events), log complete.
+    let dir = temp_dir("at-rest");
+    let o = granlog(
+        &["run", "--out", "rest.mcap", "--t0", "0", "--n", "200", "-q"],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let o = granlog(&["info", "rest.mcap", "--json"], &dir);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["complete"], true);
+    assert_eq!(v["end"]["stop_reason"], "no_events");
+    assert_eq!(v["collisions"], 0);
+}
+
+#[test]
+fn very_fast_and_very_slow_gases_run_and_verify() {
+    // Twelve orders of magnitude either way (the time grid of the samples scaled to
+    // match): the run completes and every log verifies by replay.
+    let dir = temp_dir("speeds");
+    for (k, (t0, time_scale)) in [(1e12, 1e-6), (1e-12, 1e6)].into_iter().enumerate() {
+        let config = format!(
+            r#"{{"n": 300, "t0": {t0:e}, "restitution": {{"law": "constant", "eps": 0.9}},
+               "stop": {{"until_cpp": 10}},
+               "record": {{"sample_dt": {:e}, "log_t_min": {:e}}}}}"#,
+            10.0 * time_scale,
+            0.01 * time_scale
+        );
+        let file = format!("s{k}.json");
+        std::fs::write(dir.join(&file), config).unwrap();
+        let out = format!("s{k}.mcap");
+        let o = granlog(&["run", "--config", &file, "--out", &out, "-q"], &dir);
+        assert_eq!(o.status.code(), Some(0), "{t0}: {}", stderr(&o));
+        let o = granlog(&["replay", &out, "--verify"], &dir);
+        assert_eq!(o.status.code(), Some(0), "{t0}: {}", stderr(&o));
+    }
 }

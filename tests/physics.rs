@@ -340,3 +340,38 @@ fn the_checker_finds_an_overlap_and_energy_that_does_not_add_up() {
     let failure = checker.check(&claimed, 0).unwrap_err();
     assert!(failure.contains("energy bookkeeping"), "{failure}");
 }
+
+#[test]
+fn touching_and_round_off_overlapping_pairs_at_the_start() {
+    use granlog::collision::DiskState;
+    let config = small(2, 0.01, Law::Constant { eps: 0.5, tc: None }, 10.0, 1);
+    let disk = |x: f64, vx: f64| DiskState {
+        x,
+        y: 3.0,
+        vx,
+        vy: 0.0,
+        t: 0.0,
+        count: 0,
+    };
+    for (gap, approaching) in [
+        (1.0, true),
+        (1.0 - 1e-15, true),
+        (1.0, false),
+        (1.0 - 1e-15, false),
+    ] {
+        let v = if approaching { 1.0 } else { -1.0 };
+        let disks = vec![disk(2.0, v), disk(2.0 + gap, -v)];
+        let mut engine = Engine::from_state(&config, disks, 0.0, 0, 0.0);
+        engine.schedule(granlog::engine::Scheduled::Stop, 0.5);
+        match engine.next_event() {
+            Event::Collision(c) if approaching => {
+                assert_eq!(c.t, 0.0, "gap {gap}");
+                assert_eq!(c.g, 2.0);
+                // They now fly apart at eps * g and never meet again before the stop.
+                assert!(matches!(engine.next_event(), Event::Scheduled(_)));
+            }
+            Event::Scheduled(_) if !approaching => {}
+            other => panic!("gap {gap}, approaching {approaching}: {other:?}"),
+        }
+    }
+}

@@ -22,6 +22,8 @@ pub const ZSTD_LEVEL: u32 = 3;
 pub const BATCH_SIZE: usize = 4096;
 /// A chunk is closed after this many `/collisions` messages (and after every snapshot).
 pub const CHUNK_BATCHES: usize = 8;
+/// … or after this many `/energy` messages.
+pub const CHUNK_OTHERS: usize = 4096;
 
 /// Topic of the run metadata channel.
 pub const TOPIC_RUN: &str = "/run";

@@ -232,7 +232,14 @@ impl LogCopy {
                 Ok(())
             }
             Topic::Snapshots => self.w.close_chunk(),
-            _ => Ok(()),
+            Topic::Energy => {
+                self.w.others_in_chunk += 1;
+                if self.w.others_in_chunk >= CHUNK_OTHERS {
+                    self.w.close_chunk()?;
+                }
+                Ok(())
+            }
+            Topic::Run => Ok(()),
         }
     }
 
@@ -266,6 +273,8 @@ struct LogWriter {
     buf: Vec<u8>,
     /// Collision batches in the open chunk.
     batches_in_chunk: usize,
+    /// Other messages in the open chunk.
+    others_in_chunk: usize,
 }
 
 #[derive(Clone, Copy)]
@@ -342,6 +351,7 @@ impl LogWriter {
             channels,
             buf: Vec::with_capacity(BATCH_SIZE * 32 + 16),
             batches_in_chunk: 0,
+            others_in_chunk: 0,
         })
     }
 
@@ -364,7 +374,14 @@ impl LogWriter {
                         self.close_chunk()?;
                     }
                 }
-                Message::Sample(s) => self.write_json(self.channels.energy, s.t, &s)?,
+                Message::Sample(s) => {
+                    self.write_json(self.channels.energy, s.t, &s)?;
+                    // A run with few collisions and many samples still closes chunks.
+                    self.others_in_chunk += 1;
+                    if self.others_in_chunk >= CHUNK_OTHERS {
+                        self.close_chunk()?;
+                    }
+                }
                 Message::Snapshot(bytes, time) => {
                     let t = log_time(time);
                     self.write(self.channels.snapshots, t, t, &bytes)?;
@@ -425,6 +442,7 @@ impl LogWriter {
     /// Closes the open chunk and hands the bytes to the operating system.
     fn close_chunk(&mut self) -> Result<()> {
         self.batches_in_chunk = 0;
+        self.others_in_chunk = 0;
         let result = self.writer.flush();
         result.map_err(|e| self.mcap_err(e))
     }

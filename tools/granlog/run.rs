@@ -283,12 +283,15 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
         println!("{}", config.to_json_pretty());
         return Ok(Outcome::Ok);
     }
-    if let Some(from) = &args.from {
-        let same = std::fs::canonicalize(from).ok() == std::fs::canonicalize(&args.out).ok();
+    if let Some(input) = args.from.as_ref().or(args.resume.as_ref()) {
+        let same = std::fs::canonicalize(input).ok() == std::fs::canonicalize(&args.out).ok();
         if same && !args.no_record {
             return Err(Error::config(
                 "out",
-                "the output would overwrite the log being rerun",
+                format!(
+                    "the output would overwrite the log being read ({}); give another --out",
+                    input.display()
+                ),
             ));
         }
     }
