@@ -243,3 +243,15 @@ fn a_full_disk_is_an_error_and_keeps_what_was_written() {
     let o = granlog(&["replay", "r.mcap", "--verify"], &dir);
     assert_eq!(o.status.code(), Some(0));
 }
+
+#[test]
+fn a_length_field_claiming_gigabytes_is_damage_not_an_allocation() {
+    // Found by the fuzz target: a 3.5 kB file whose chunk header claims 2.3 GB made the
+    // reader allocate that much before giving up. Now lengths are bounded by the file.
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
+    let summary = read_log(&fixtures.join("huge-chunk-length.mcap"), |_| {
+        Ok(Flow::Continue)
+    });
+    let damage = summary.unwrap().damage.unwrap();
+    assert!(damage.contains("exceeds limit"), "{damage}");
+}

@@ -7,5 +7,5 @@ pub mod recover;
 pub mod writer;
 
 pub use format::{CollisionBatch, CollisionRecord, Snapshot};
-pub use reader::{read_log, Flow, LogMessage, LogSummary, Topic};
+pub use reader::{read_log, read_log_from, Flow, LogMessage, LogSummary, Topic};
 pub use writer::Recorder;

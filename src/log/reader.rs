@@ -15,8 +15,17 @@ use super::format::*;
 use crate::error::{Error, Result};
 use crate::observer::{EnergySample, RunEnd};
 
-/// Largest record the reader accepts; a larger length field means a damaged file.
+/// Largest record the reader ever accepts; a larger length field means a damaged file.
 const RECORD_LIMIT: usize = 1 << 32;
+
+/// Largest record (or decompressed chunk) accepted in a file of `bytes` bytes: a damaged
+/// length field must not make the reader allocate gigabytes for a small file. Records
+/// are no longer than the file; decompressed chunks are a few times their compressed
+/// size (16 × leaves room for the best-compressing snapshot).
+fn record_limit(bytes: u64) -> usize {
+    let by_size = bytes.saturating_mul(16).max(64 << 20);
+    by_size.min(RECORD_LIMIT as u64) as usize
+}
 
 /// The granlog channels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -133,7 +142,21 @@ impl LogSummary {
 /// returned. A file that is not
 /// MCAP, or an MCAP file from another program, is an error; damage after a valid start is
 /// not: the pass ends there and the summary records it.
-pub fn read_log(
+pub fn read_log(path: &Path, visit: impl FnMut(&LogMessage) -> Result<Flow>) -> Result<LogSummary> {
+    let io = |error| Error::Io {
+        path: path.to_path_buf(),
+        error,
+    };
+    let file = File::open(path).map_err(io)?;
+    let bytes = file.metadata().map_err(io)?.len();
+    read_log_from(file, bytes, path, visit)
+}
+
+/// [`read_log`] over any byte stream of `bytes` bytes (`path` only names it in errors
+/// and the summary): the fuzz target's way in.
+pub fn read_log_from(
+    mut file: impl Read,
+    bytes: u64,
     path: &Path,
     mut visit: impl FnMut(&LogMessage) -> Result<Flow>,
 ) -> Result<LogSummary> {
@@ -141,11 +164,9 @@ pub fn read_log(
         path: path.to_path_buf(),
         error,
     };
-    let mut file = File::open(path).map_err(io)?;
-    let bytes = file.metadata().map_err(io)?.len();
     let options = LinearReaderOptions::default()
         .with_validate_chunk_crcs(true)
-        .with_record_length_limit(RECORD_LIMIT);
+        .with_record_length_limit(record_limit(bytes));
     let mut reader = LinearReader::new_with_options(options);
     let mut summary = LogSummary {
         path: path.to_path_buf(),

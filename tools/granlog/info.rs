@@ -145,11 +145,15 @@ fn render_info(s: &LogSummary) -> String {
     line("messages", channels.join(", "));
     line(
         "collisions",
-        format!(
-            "{} ({:.2} collisions per particle, 2C/N)",
-            s.collisions,
-            2.0 * s.collisions as f64 / n
-        ),
+        if n.is_finite() {
+            format!(
+                "{} ({:.2} collisions per particle, 2C/N)",
+                s.collisions,
+                2.0 * s.collisions as f64 / n
+            )
+        } else {
+            s.collisions.to_string()
+        },
     );
     line("snapshots", s.snapshots.to_string());
     line("samples", s.samples.to_string());
