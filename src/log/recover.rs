@@ -58,7 +58,7 @@ impl RecoverReport {
 /// Copies what is readable of the log `input` into `output` and finalizes it. A log
 /// that is already complete is left alone ([`Recovery::AlreadyComplete`]).
 pub fn recover(input: &Path, output: &Path, force: bool) -> Result<Recovery> {
-    if std::fs::canonicalize(input).ok() == std::fs::canonicalize(output).ok() {
+    if super::same_file(input, output) {
         return Err(Error::config(
             "out",
             "the recovered log must go to a new file, not over the one being read",

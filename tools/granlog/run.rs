@@ -284,8 +284,7 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
         return Ok(Outcome::Ok);
     }
     if let Some(input) = args.from.as_ref().or(args.resume.as_ref()) {
-        let same = std::fs::canonicalize(input).ok() == std::fs::canonicalize(&args.out).ok();
-        if same && !args.no_record {
+        if granlog::log::same_file(input, &args.out) && !args.no_record {
             return Err(Error::config(
                 "out",
                 format!(
