@@ -492,6 +492,27 @@ fn an_output_equal_to_an_input_log_is_refused_and_the_input_kept() {
             "{args:?}"
         );
     }
+    // A missing input is named as missing, not mistaken for the output.
+    for args in [
+        &["recover", "missing.mcap", "out.mcap"][..],
+        &[
+            "run",
+            "--resume",
+            "missing.mcap",
+            "--out",
+            "out.mcap",
+            "--until-cpp",
+            "3",
+        ],
+    ] {
+        let o = granlog(args, &dir);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(
+            stderr(&o).contains("missing.mcap: No such file"),
+            "{}",
+            stderr(&o)
+        );
+    }
 }
 
 #[test]
