@@ -5,7 +5,7 @@ mod common;
 use std::path::Path;
 use std::process::{Command, Output};
 
-use common::temp_dir;
+use common::{start_long_run, temp_dir};
 
 fn granlog(args: &[&str], dir: &Path) -> Output {
     Command::new(env!("CARGO_BIN_EXE_granlog"))
@@ -192,22 +192,7 @@ fn no_record_writes_nothing() {
 #[cfg(unix)]
 fn signal_finishes_the_log(signal: &str, exit: i32) {
     let dir = temp_dir(&format!("signal-{signal}"));
-    let mut child = Command::new(env!("CARGO_BIN_EXE_granlog"))
-        .args([
-            "run",
-            "--out",
-            "i.mcap",
-            "--n",
-            "2000",
-            "--until-cpp",
-            "1e7",
-            "-q",
-        ])
-        .current_dir(&dir)
-        .stdout(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(700));
+    let mut child = start_long_run(&dir, "i.mcap", 2000, 700);
     let killed = Command::new("kill")
         .args([&format!("-{signal}"), &child.id().to_string()])
         .status()

@@ -7,7 +7,7 @@ mod common;
 use std::path::Path;
 use std::process::{Command, Output};
 
-use common::{record, rewrite_messages, small, temp_dir};
+use common::{record, rewrite_messages, small, start_long_run, temp_dir};
 use granlog::log::{read_log, Flow};
 use granlog::replay::verify_log;
 use granlog::restitution::Law;
@@ -140,22 +140,7 @@ fn empty_foreign_and_truncated_files_for_every_tool() {
 #[test]
 fn a_killed_run_is_recovered() {
     let dir = temp_dir("kill-recover");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_granlog"))
-        .args([
-            "run",
-            "--out",
-            "k.mcap",
-            "--n",
-            "1000",
-            "--until-cpp",
-            "1e7",
-            "-q",
-        ])
-        .current_dir(&dir)
-        .stdout(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(900));
+    let mut child = start_long_run(&dir, "k.mcap", 1000, 900);
     child.kill().unwrap(); // SIGKILL: no chance to finish the file
     child.wait().unwrap();
     let o = granlog(&["info", "k.mcap", "--json"], &dir);

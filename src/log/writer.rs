@@ -96,10 +96,7 @@ impl Recorder {
                 Ok(Err(e)) => Err(e),
                 Err(_) => Err(recording("the writer thread panicked".into())),
             },
-            None => Err(Error::bad_log(
-                &self.path,
-                "the recorder already stopped after an error",
-            )),
+            None => Err(recording("it already stopped after an error".into())),
         }
     }
 
@@ -113,10 +110,10 @@ impl Recorder {
         } else {
             // The writer stopped: its error says why.
             self.join()?;
-            Err(Error::bad_log(
-                &self.path,
-                "the writer thread stopped early",
-            ))
+            Err(Error::Recording {
+                path: self.path.clone(),
+                message: "the writer thread stopped early".into(),
+            })
         }
     }
 
@@ -137,7 +134,8 @@ impl Recorder {
 
 impl Drop for Recorder {
     /// Without [`Observer::finish`] (a panic in the run) the writer closes its chunk and
-    /// stops: the file holds everything sent, unfinalized (`granlog recover` mends it).
+    /// stops, and the MCAP writer closes the file: it holds everything sent but no end
+    /// message, so it is not complete (`granlog recover` gives it one).
     fn drop(&mut self) {
         self.to_writer = None;
         if let Some(t) = self.thread.take() {
@@ -223,24 +221,7 @@ impl LogCopy {
             Topic::Snapshots => self.w.channels.snapshots,
         };
         self.w.write(channel, m.log_time, m.publish_time, m.data)?;
-        match m.topic {
-            Topic::Collisions => {
-                self.w.batches_in_chunk += 1;
-                if self.w.batches_in_chunk >= CHUNK_BATCHES {
-                    self.w.close_chunk()?;
-                }
-                Ok(())
-            }
-            Topic::Snapshots => self.w.close_chunk(),
-            Topic::Energy => {
-                self.w.others_in_chunk += 1;
-                if self.w.others_in_chunk >= CHUNK_OTHERS {
-                    self.w.close_chunk()?;
-                }
-                Ok(())
-            }
-            Topic::Run => Ok(()),
-        }
+        self.w.after(m.topic)
     }
 
     /// Writes `end` as the `/run` end message (if given) and finalizes the file.
@@ -369,25 +350,18 @@ impl LogWriter {
                 Message::Collisions(batch) => {
                     self.write_batch(&batch)?;
                     let _ = give_back.try_send(batch);
-                    self.batches_in_chunk += 1;
-                    if self.batches_in_chunk >= CHUNK_BATCHES {
-                        self.close_chunk()?;
-                    }
+                    self.after(Topic::Collisions)?;
                 }
                 Message::Sample(s) => {
                     self.write_json(self.channels.energy, s.t, &s)?;
-                    // A run with few collisions and many samples still closes chunks.
-                    self.others_in_chunk += 1;
-                    if self.others_in_chunk >= CHUNK_OTHERS {
-                        self.close_chunk()?;
-                    }
+                    self.after(Topic::Energy)?;
                 }
                 Message::Snapshot(bytes, time) => {
                     let t = log_time(time);
                     self.write(self.channels.snapshots, t, t, &bytes)?;
                     drop(bytes);
-                    // What is recorded so far survives a kill; and on the disk too.
-                    self.close_chunk()?;
+                    self.after(Topic::Snapshots)?;
+                    // What is recorded so far survives a kill; on the disk too.
                     self.file.sync_data().map_err(|error| Error::Io {
                         path: self.path.clone(),
                         error,
@@ -437,6 +411,30 @@ impl LogWriter {
         let written = self.write(self.channels.collisions, first, last, &buf);
         self.buf = buf;
         written
+    }
+
+    /// After a message of `topic`: closes the chunk when the rules say so — every
+    /// [`CHUNK_BATCHES`] collision batches, every [`CHUNK_OTHERS`] energy samples (a run
+    /// with few collisions still closes chunks), after every snapshot. Events, not the
+    /// clock, decide, so the bytes stay the same from run to run.
+    fn after(&mut self, topic: Topic) -> Result<()> {
+        let due = match topic {
+            Topic::Collisions => {
+                self.batches_in_chunk += 1;
+                self.batches_in_chunk >= CHUNK_BATCHES
+            }
+            Topic::Energy => {
+                self.others_in_chunk += 1;
+                self.others_in_chunk >= CHUNK_OTHERS
+            }
+            Topic::Snapshots => true,
+            Topic::Run => false,
+        };
+        if due {
+            self.close_chunk()
+        } else {
+            Ok(())
+        }
     }
 
     /// Closes the open chunk and hands the bytes to the operating system.

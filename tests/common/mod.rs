@@ -129,3 +129,18 @@ pub fn rewrite_messages(
     }
     w.finish().unwrap();
 }
+
+/// Starts a run that would go on for ever (`granlog run` of `n` disks to 10⁷ collisions
+/// per particle) writing `out` in `dir`, and lets it run for `ms` milliseconds: for tests
+/// that signal or kill it.
+pub fn start_long_run(dir: &std::path::Path, out: &str, n: u32, ms: u64) -> std::process::Child {
+    let n = n.to_string();
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_granlog"))
+        .args(["run", "--out", out, "--n", &n, "--until-cpp", "1e7", "-q"])
+        .current_dir(dir)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(ms));
+    child
+}
