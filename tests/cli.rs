@@ -2,22 +2,9 @@
 
 mod common;
 
-use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Command;
 
-use common::{start_long_run, temp_dir};
-
-fn granlog(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_granlog"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("granlog runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use common::{granlog, info_json, start_long_run, stderr, temp_dir};
 
 /// Small, quick run flags.
 const QUICK: &[&str] = &["--n", "300", "--until-cpp", "5", "-q"];
@@ -162,8 +149,7 @@ fn run_then_info() {
     let text = String::from_utf8(o.stdout).unwrap();
     assert!(text.contains("complete (finalized"), "{text}");
     assert!(text.contains("750 (5.00 collisions per particle"), "{text}");
-    let o = granlog(&["info", "r.mcap", "--json"], &dir);
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let v = info_json("r.mcap", &dir);
     assert_eq!(v["seed"], 5);
     assert_eq!(v["complete"], true);
     assert_eq!(v["collisions"], 750);
@@ -200,8 +186,7 @@ fn signal_finishes_the_log(signal: &str, exit: i32) {
     assert!(killed.success());
     let status = child.wait().unwrap();
     assert_eq!(status.code(), Some(exit));
-    let o = granlog(&["info", "i.mcap", "--json"], &dir);
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let v = info_json("i.mcap", &dir);
     assert_eq!(v["complete"], true, "{v}");
     assert_eq!(v["end"]["stop_reason"], "interrupted");
     assert_eq!(v["end"]["signal"], format!("SIG{signal}"));
@@ -261,8 +246,7 @@ fn checked_runs_pass_and_record_the_same_log() {
         "{}",
         String::from_utf8_lossy(&o.stdout)
     );
-    let o = granlog(&["info", "checked.mcap", "--json"], &dir);
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let v = info_json("checked.mcap", &dir);
     assert_eq!(v["end"]["checks"]["passed"], 11, "{v}");
     assert!(v["end"]["checks"]["failure"].is_null());
     let o = granlog(&["run", "--no-record", "--check-every", "0"], &dir);
@@ -426,8 +410,7 @@ fn inelastic_collapse_is_detected_and_the_log_kept() {
         err.contains("inelastic collapse") && err.lines().count() == 1,
         "{err}"
     );
-    let o = granlog(&["info", "c.mcap", "--json"], &dir);
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let v = info_json("c.mcap", &dir);
     assert_eq!(v["complete"], true);
     assert_eq!(v["end"]["stop_reason"], "inelastic_collapse");
     // The TC model prevents it.
@@ -509,8 +492,7 @@ fn disks_at_rest_end_the_run_at_once() {
         &dir,
     );
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    let o = granlog(&["info", "rest.mcap", "--json"], &dir);
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let v = info_json("rest.mcap", &dir);
     assert_eq!(v["complete"], true);
     assert_eq!(v["end"]["stop_reason"], "no_events");
     assert_eq!(v["collisions"], 0);

@@ -144,3 +144,23 @@ pub fn start_long_run(dir: &std::path::Path, out: &str, n: u32, ms: u64) -> std:
     std::thread::sleep(std::time::Duration::from_millis(ms));
     child
 }
+
+/// Runs the `granlog` command with `args` in `dir`.
+pub fn granlog(args: &[&str], dir: &std::path::Path) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_granlog"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("granlog runs")
+}
+
+/// A command's stderr as text.
+pub fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// `granlog info FILE --json`, parsed.
+pub fn info_json(file: &str, dir: &std::path::Path) -> serde_json::Value {
+    let o = granlog(&["info", file, "--json"], dir);
+    serde_json::from_slice(&o.stdout).expect("info prints JSON")
+}
