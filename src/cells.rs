@@ -1,22 +1,52 @@
 //! The cell grid: the box cut into `nc × nc` square cells no narrower than a disk
-//! diameter, each holding an intrusive doubly linked list of the disks whose centres lie
-//! in it. Two disks can touch only if their cells are neighbours (3 × 3 block).
+//! diameter, each holding the disks whose centres lie in it. Two disks can touch only if
+//! their cells are neighbours (3 × 3 block).
+//!
+//! A cell is one 16-byte record: its member count and its first [`INLINE`] members; the
+//! members past those (a crowded cell, rare at the engine's cell width) are kept in a
+//! side table. So gathering a cell's members reads one record and copies a fixed number
+//! of ids, with no list to walk and no branch that depends on how many there are (which
+//! a branch predictor cannot guess), and the three cells of a row of a 3 × 3 block are
+//! 48 contiguous bytes. Member order within a cell is arbitrary: nothing that uses the
+//! grid depends on it.
 //!
 //! Each disk is filed under integer cell coordinates, which may run past the box (the
-//! engine counts crossings in a disk's own unwrapped frame); the cell is their wrap. A
-//! disk's list links and coordinates share one 16-byte record, so moving a disk or
-//! walking past it touches one cache line of the grid.
+//! engine counts crossings in a disk's own unwrapped frame); the cell is their wrap.
+
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
 
 const NONE: u32 = u32::MAX;
 
-/// A disk's place in the grid.
+/// Members a cell record holds itself.
+pub const INLINE: usize = 3;
+
+/// A cell: how many disks it holds, and the first [`INLINE`] of them.
 #[derive(Debug, Clone, Copy)]
 #[repr(C, align(16))]
-struct Link {
-    next: u32,
-    prev: u32,
-    cx: i32,
-    cy: i32,
+struct Cell {
+    n: u32,
+    ids: [u32; INLINE],
+}
+
+/// Hasher for the side table's cell indices (a multiplicative hash: the keys are small
+/// integers; the table is only ever looked up by key, never iterated, so the output does
+/// not depend on it).
+#[derive(Debug, Default, Clone, Copy)]
+struct CellHasher(u64);
+
+impl Hasher for CellHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0.rotate_left(8) ^ b as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        }
+    }
+    fn write_u32(&mut self, x: u32) {
+        self.0 = (x as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    }
 }
 
 /// Cells of a periodic square box.
@@ -26,8 +56,11 @@ pub struct CellGrid {
     pub nc: u32,
     /// Cell width L / nc (≥ the disk diameter).
     pub width: f64,
-    head: Vec<u32>,
-    links: Vec<Link>,
+    cells: Vec<Cell>,
+    /// Each disk's cell coordinates.
+    coords: Vec<(i32, i32)>,
+    /// Members of crowded cells past their first [`INLINE`], by cell index.
+    spill: HashMap<u32, Vec<u32>, BuildHasherDefault<CellHasher>>,
 }
 
 impl CellGrid {
@@ -40,16 +73,15 @@ impl CellGrid {
         CellGrid {
             nc,
             width: l / nc as f64,
-            head: vec![NONE; nc as usize * nc as usize],
-            links: vec![
-                Link {
-                    next: NONE,
-                    prev: NONE,
-                    cx: 0,
-                    cy: 0,
+            cells: vec![
+                Cell {
+                    n: 0,
+                    ids: [NONE; INLINE]
                 };
-                n_disks
+                nc as usize * nc as usize
             ],
+            coords: vec![(0, 0); n_disks],
+            spill: HashMap::default(),
         }
     }
 
@@ -59,18 +91,39 @@ impl CellGrid {
         ((x / self.width) as i32).clamp(0, self.nc as i32 - 1)
     }
 
+    /// A cell coordinate, any integer, wrapped into 0..nc. Coordinates are nearly always
+    /// within one box of it, which is handled without a (slow) integer division.
+    #[inline]
+    pub fn wrap(&self, c: i32) -> u32 {
+        let nc = self.nc as i32;
+        if (c as u32) < self.nc {
+            c as u32
+        } else if (-nc..0).contains(&c) {
+            (c + nc) as u32
+        } else if (nc..2 * nc).contains(&c) {
+            (c - nc) as u32
+        } else {
+            c.rem_euclid(nc) as u32
+        }
+    }
+
     /// Index of the cell at coordinates (cx, cy), any integers (wrapped).
     #[inline]
     pub fn index(&self, cx: i32, cy: i32) -> u32 {
-        let nc = self.nc as i32;
-        (cy.rem_euclid(nc) * nc + cx.rem_euclid(nc)) as u32
+        self.wrap(cy) * self.nc + self.wrap(cx)
+    }
+
+    /// Index of the cell at wrapped coordinates (wx, wy), both in 0..nc.
+    #[inline]
+    pub fn index_wrapped(&self, wx: u32, wy: u32) -> u32 {
+        debug_assert!(wx < self.nc && wy < self.nc);
+        wy * self.nc + wx
     }
 
     /// The coordinates disk `i` is filed under.
     #[inline]
     pub fn coords(&self, i: u32) -> (i32, i32) {
-        let l = &self.links[i as usize];
-        (l.cx, l.cy)
+        self.coords[i as usize]
     }
 
     /// The cell disk `i` is in.
@@ -83,32 +136,44 @@ impl CellGrid {
     /// Files disk `i` (in no cell yet) under coordinates (cx, cy).
     #[inline]
     pub fn insert(&mut self, i: u32, cx: i32, cy: i32) {
-        let cell = self.index(cx, cy) as usize;
-        let h = self.head[cell];
-        self.links[i as usize] = Link {
-            next: h,
-            prev: NONE,
-            cx,
-            cy,
-        };
-        if h != NONE {
-            self.links[h as usize].prev = i;
+        self.coords[i as usize] = (cx, cy);
+        let index = self.index(cx, cy);
+        let cell = &mut self.cells[index as usize];
+        let n = cell.n as usize;
+        cell.n += 1;
+        if n < INLINE {
+            cell.ids[n] = i;
+        } else {
+            self.spill.entry(index).or_default().push(i);
         }
-        self.head[cell] = i;
     }
 
-    /// Takes disk `i` out of its cell.
+    /// Takes disk `i` out of its cell: the cell's last member takes its place.
     #[inline]
     fn remove(&mut self, i: u32) {
-        let Link { next, prev, cx, cy } = self.links[i as usize];
-        if prev != NONE {
-            self.links[prev as usize].next = next;
-        } else {
-            let cell = self.index(cx, cy) as usize;
-            self.head[cell] = next;
+        let index = self.cell_of(i);
+        let cell = &mut self.cells[index as usize];
+        let n = cell.n as usize;
+        cell.n -= 1;
+        if n <= INLINE {
+            let p = cell.ids[..n].iter().position(|&j| j == i);
+            debug_assert!(p.is_some(), "disk {i} is not in its cell {index}");
+            let p = p.unwrap_or(n - 1);
+            cell.ids[p] = cell.ids[n - 1];
+            cell.ids[n - 1] = NONE;
+            return;
         }
-        if next != NONE {
-            self.links[next as usize].prev = prev;
+        let Some(extra) = self.spill.get_mut(&index) else {
+            debug_assert!(false, "crowded cell {index} has no side table");
+            return;
+        };
+        if let Some(p) = cell.ids.iter().position(|&j| j == i) {
+            cell.ids[p] = extra.pop().unwrap_or(NONE);
+        } else if let Some(p) = extra.iter().position(|&j| j == i) {
+            extra.swap_remove(p);
+        }
+        if extra.is_empty() {
+            self.spill.remove(&index);
         }
     }
 
@@ -117,13 +182,28 @@ impl CellGrid {
     pub fn move_to(&mut self, i: u32, cx: i32, cy: i32) {
         let (ox, oy) = self.coords(i);
         if self.index(ox, oy) == self.index(cx, cy) {
-            let l = &mut self.links[i as usize];
-            l.cx = cx;
-            l.cy = cy;
+            self.coords[i as usize] = (cx, cy);
         } else {
             self.remove(i);
             self.insert(i, cx, cy);
         }
+    }
+
+    /// Appends the members of `cell` to `out` from position `k` and returns the new
+    /// length. `out` must have room for [`INLINE`] entries past `k` whatever the cell
+    /// holds (they are written unconditionally); members of a crowded cell past its first
+    /// [`INLINE`] are pushed onto `extra` instead.
+    #[inline(always)]
+    pub fn gather(&self, cell: u32, out: &mut [u32], k: usize, extra: &mut Vec<u32>) -> usize {
+        let c = &self.cells[cell as usize];
+        out[k..k + INLINE].copy_from_slice(&c.ids);
+        let n = c.n as usize;
+        if n > INLINE {
+            if let Some(more) = self.spill.get(&cell) {
+                extra.extend_from_slice(more);
+            }
+        }
+        k + n.min(INLINE)
     }
 
     /// Calls `f` for every disk in the 3 × 3 block of cells around (cx, cy), each disk once
@@ -142,33 +222,30 @@ impl CellGrid {
                     seen[k] = c;
                     k += 1;
                 }
-                let mut j = self.head[c as usize];
-                while j != NONE {
-                    f(j);
-                    j = self.links[j as usize].next;
-                }
+                self.for_each_in(c, &mut f);
             }
         }
     }
 
-    /// Calls `f` for every disk in `cell`, in list order.
+    /// Calls `f` for every disk in `cell`.
     #[inline]
     pub fn for_each_in(&self, cell: u32, mut f: impl FnMut(u32)) {
-        let mut j = self.head[cell as usize];
-        while j != NONE {
+        let c = &self.cells[cell as usize];
+        let n = c.n as usize;
+        for &j in &c.ids[..n.min(INLINE)] {
             f(j);
-            j = self.links[j as usize].next;
+        }
+        if n > INLINE {
+            for &j in self.spill.get(&cell).map(Vec::as_slice).unwrap_or(&[]) {
+                f(j);
+            }
         }
     }
 
-    /// Disks in `cell`, in list order (for tests and checks).
+    /// Disks in `cell` (for tests and checks).
     pub fn members(&self, cell: u32) -> Vec<u32> {
         let mut out = Vec::new();
-        let mut j = self.head[cell as usize];
-        while j != NONE {
-            out.push(j);
-            j = self.links[j as usize].next;
-        }
+        self.for_each_in(cell, |j| out.push(j));
         out
     }
 }
@@ -176,6 +253,11 @@ impl CellGrid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn sorted(mut v: Vec<u32>) -> Vec<u32> {
+        v.sort_unstable();
+        v
+    }
 
     #[test]
     fn insert_remove_move() {
@@ -185,19 +267,72 @@ mod tests {
             g.insert(i, 0, 0);
         }
         g.remove(2);
-        assert_eq!(g.members(0), vec![3, 1, 0]);
+        assert_eq!(sorted(g.members(0)), vec![0, 1, 3]);
         g.move_to(3, 2, 1);
         g.move_to(0, 2, 1);
         assert_eq!(g.members(0), vec![1]);
-        assert_eq!(g.members(7), vec![0, 3]);
+        assert_eq!(sorted(g.members(7)), vec![0, 3]);
         assert_eq!(g.cell_of(0), 7);
-        // Coordinates past the box: the same cell, new coordinates, list untouched.
+        // Coordinates past the box: the same cell, new coordinates, members untouched.
         g.move_to(0, 7, -4);
         assert_eq!(g.coords(0), (7, -4));
-        assert_eq!(g.members(7), vec![0, 3]);
+        assert_eq!(sorted(g.members(7)), vec![0, 3]);
         g.move_to(0, 8, -4);
         assert_eq!(g.members(8), vec![0]);
         assert_eq!(g.members(7), vec![3]);
+    }
+
+    /// Random moves, many into a few cells so that crowded cells (the side table) are
+    /// exercised, against a plain list of each disk's cell.
+    #[test]
+    fn matches_a_reference_with_crowded_cells() {
+        let n = 40u32;
+        let mut g = CellGrid::new(n as usize, 8.0, 2.0, 1.0); // 4 × 4 cells
+        let mut cell_of = vec![0u32; n as usize];
+        for i in 0..n {
+            g.insert(i, 0, 0);
+        }
+        let mut state = 12345u64;
+        let mut next = |m: u64| {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((state >> 33) % m) as i32
+        };
+        for step in 0..20_000 {
+            let i = next(n as u64) as u32;
+            // Mostly into cells 0 and 1, sometimes anywhere, sometimes past the box.
+            let (cx, cy) = match next(4) {
+                0 | 1 => (next(2), 0),
+                2 => (next(4), next(4)),
+                _ => (next(12) - 4, next(12) - 4),
+            };
+            g.move_to(i, cx, cy);
+            cell_of[i as usize] = g.index(cx, cy);
+            if step % 97 == 0 {
+                for c in 0..16 {
+                    let want: Vec<u32> = (0..n).filter(|&j| cell_of[j as usize] == c).collect();
+                    assert_eq!(sorted(g.members(c)), want, "cell {c} at step {step}");
+                    let mut out = [0u32; 64];
+                    let mut extra = Vec::new();
+                    let k = g.gather(c, &mut out, 0, &mut extra);
+                    let mut got = out[..k].to_vec();
+                    got.extend(extra);
+                    assert_eq!(sorted(got), want);
+                }
+            }
+        }
+        assert!(g.spill.is_empty() || g.cells.iter().any(|c| c.n as usize > INLINE));
+    }
+
+    #[test]
+    fn wrap_matches_rem_euclid() {
+        let g = CellGrid::new(1, 7.0, 1.0, 1.0);
+        for c in -40..40 {
+            assert_eq!(g.wrap(c), c.rem_euclid(7) as u32, "{c}");
+        }
+        assert_eq!(g.wrap(i32::MIN), i32::MIN.rem_euclid(7) as u32);
+        assert_eq!(g.wrap(i32::MAX), i32::MAX.rem_euclid(7) as u32);
     }
 
     #[test]

@@ -23,19 +23,28 @@ use crate::restitution::{tc_forces_elastic, Law};
 /// ```
 #[inline]
 pub fn time_to_contact(r: Vec2, v: Vec2, sigma2: f64) -> Option<f64> {
+    let dt = contact_delay(r, v, sigma2);
+    (dt != f64::INFINITY).then_some(dt)
+}
+
+/// [`time_to_contact`] as a plain number, +∞ for never (and for NaN input), computed
+/// without branches: the engine evaluates it for every neighbour, and whether a pair
+/// approaches is data a branch predictor cannot guess. Same value to the bit.
+#[inline]
+pub fn contact_delay(r: Vec2, v: Vec2, sigma2: f64) -> f64 {
     let b = r.dot(v);
-    if b >= 0.0 {
-        return None;
-    }
     let c = r.dot(r) - sigma2;
-    if c <= 0.0 {
-        return Some(0.0);
-    }
     let disc = b * b - v.dot(v) * c;
-    if disc < 0.0 {
-        return None;
+    // NaN when disc < 0; then not a hit, and not selected.
+    let root = c / (-b + disc.sqrt());
+    let overlapping = c <= 0.0;
+    let hit = (b < 0.0) & (overlapping | (disc >= 0.0));
+    let dt = if overlapping { 0.0 } else { root };
+    if hit {
+        dt
+    } else {
+        f64::INFINITY
     }
-    Some(c / (-b + disc.sqrt()))
 }
 
 /// The result of one collision.
@@ -155,9 +164,18 @@ impl DiskState {
 /// the state alone — a run resumed from a snapshot continues exactly as the original did.
 #[inline]
 pub fn predict_pair(a: &DiskState, b: &DiskState, bx: &PeriodicBox, sigma2: f64) -> Option<f64> {
-    let t_star = a.t.max(b.t);
+    let t = pair_contact_time(a, b, bx, sigma2);
+    (t != f64::INFINITY).then_some(t)
+}
+
+/// [`predict_pair`] as a plain number, +∞ for never, without branches on the data (see
+/// [`contact_delay`]). Same value to the bit.
+#[inline]
+pub fn pair_contact_time(a: &DiskState, b: &DiskState, bx: &PeriodicBox, sigma2: f64) -> f64 {
+    // The later reference time (times are never NaN; written as a selection).
+    let t_star = if b.t > a.t { b.t } else { a.t };
     let r = bx.separation(a.position_at(t_star), b.position_at(t_star));
-    time_to_contact(r, a.velocity() - b.velocity(), sigma2).map(|dt| t_star + dt)
+    t_star + contact_delay(r, a.velocity() - b.velocity(), sigma2)
 }
 
 /// Collides disks `a` and `b` at time `t`: streams both to `t`, applies the restitution
@@ -255,6 +273,54 @@ mod tests {
                 _ => panic!("asymmetric outcome"),
             }
         }
+    }
+
+    /// The branch-free delay against the textbook form with early returns, to the bit,
+    /// for separated, grazing, touching and overlapping pairs.
+    #[test]
+    fn branch_free_delay_equals_the_branchy_form() {
+        fn reference(r: Vec2, v: Vec2, sigma2: f64) -> Option<f64> {
+            let b = r.dot(v);
+            if b >= 0.0 {
+                return None;
+            }
+            let c = r.dot(r) - sigma2;
+            if c <= 0.0 {
+                return Some(0.0);
+            }
+            let disc = b * b - v.dot(v) * c;
+            if disc < 0.0 {
+                return None;
+            }
+            Some(c / (-b + disc.sqrt()))
+        }
+        let mut rng = Rng::from_seed(10);
+        let mut kinds = [0; 3];
+        for k in 0..20_000 {
+            let r = match k % 3 {
+                0 => random_vec(&mut rng, 4.0),
+                // On contact, to round-off either way.
+                1 => random_vec(&mut rng, 1.0).normalize() * (1.0 + (rng.uniform() - 0.5) * 1e-15),
+                _ => random_vec(&mut rng, 1.0) * 0.9,
+            };
+            let v = if k % 7 == 0 {
+                Vec2::ZERO
+            } else {
+                random_vec(&mut rng, 3.0)
+            };
+            let want = reference(r, v, 1.0);
+            assert_eq!(
+                time_to_contact(r, v, 1.0).map(f64::to_bits),
+                want.map(f64::to_bits),
+                "r {r}, v {v}"
+            );
+            kinds[match want {
+                None => 0,
+                Some(0.0) => 1,
+                Some(_) => 2,
+            }] += 1;
+        }
+        assert!(kinds.iter().all(|&n| n > 1000), "{kinds:?}");
     }
 
     #[test]

@@ -3,7 +3,7 @@
 //! Each disk is one 64-byte record, one cache line: its reference state (position at its
 //! own last collision time, wrapped into the box; velocity; that time; its collision
 //! count) and its best predicted collision (time, partner, the partner's count then).
-//! Its cell coordinates and list links are one 16-byte record in the [`CellGrid`]. So an
+//! Its cell coordinates are kept in the [`CellGrid`], whose cells are 16-byte records. So an
 //! event touches one line of the disk and one of the grid, plus one line per neighbour
 //! visited and its link. Disks are streamed lazily: nothing moves between events,
 //! positions are computed on demand with [`fly`]. Cell crossings only change the cell a
@@ -22,7 +22,7 @@
 //! [`fly`]: crate::geometry::fly
 
 use crate::cells::CellGrid;
-use crate::collision::{collide, energy_loss, predict_pair, DiskState};
+use crate::collision::{collide, energy_loss, pair_contact_time, DiskState};
 use crate::config::Config;
 use crate::geometry::{PeriodicBox, Vec2};
 use crate::init::InitialState;
@@ -44,15 +44,6 @@ fn prefetch<T>(x: &T) {
     }
     #[cfg(not(target_arch = "x86_64"))]
     let _ = x;
-}
-
-/// Direction of a cell crossing.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Crossing {
-    PlusX,
-    MinusX,
-    PlusY,
-    MinusY,
 }
 
 /// A disk's best predicted collision.
@@ -179,7 +170,7 @@ impl Engine {
 
     /// An engine that continues from `disks` (reference states, by id) at time `now`,
     /// after `collisions` collisions that dissipated `dissipated`. Because every pair is
-    /// predicted from the reference states alone ([`predict_pair`]), it executes exactly
+    /// predicted from the reference states alone ([`crate::collision::predict_pair`]), it executes exactly
     /// the collisions an engine that got there by itself would have executed next.
     pub fn from_state(
         config: &Config,
@@ -389,14 +380,8 @@ impl Engine {
     /// plan: the kept collision (if its partner has not collided since) against the disks
     /// of the three cells that just became neighbours.
     fn cross(&mut self, i: usize) {
-        let (t, dir) = self.next_crossing(i);
+        let (t, (dx, dy)) = self.next_crossing(i);
         debug_assert_eq!(t, self.now);
-        let (dx, dy) = match dir {
-            Crossing::PlusX => (1, 0),
-            Crossing::MinusX => (-1, 0),
-            Crossing::PlusY => (0, 1),
-            Crossing::MinusY => (0, -1),
-        };
         let (cx, cy) = self.cells.coords(i as u32);
         let (cx, cy) = (cx + dx, cy + dy);
         self.counters.crossings += 1;
@@ -408,17 +393,14 @@ impl Engine {
             self.predict(i);
             return;
         }
-        // The new row or column of neighbour cells, one further in the crossing direction.
-        let mut cells = [0; 3];
-        for (k, c) in cells.iter_mut().enumerate() {
+        // The new row or column of neighbour cells, one further in the crossing
+        // direction: (cx + dx + k·|dy|, cy + dy + k·|dx|) for k = −1, 0, 1.
+        let g = &self.cells;
+        let (ax, ay) = (dy.abs(), dx.abs());
+        let cells: [u32; 3] = std::array::from_fn(|k| {
             let k = k as i32 - 1;
-            let (nx, ny) = if dx != 0 {
-                (cx + dx, cy + k)
-            } else {
-                (cx + k, cy + dy)
-            };
-            *c = self.cells.index(nx, ny);
-        }
+            g.index(cx + dx + k * ax, cy + dy + k * ay)
+        });
         self.scan_cells(i, &cells, &mut next);
         self.disks[i].next = next;
         let (crossing_t, _) = self.next_crossing(i);
@@ -482,11 +464,10 @@ impl Engine {
             }
             self.scan_cells(i, &cells[..k], &mut next);
         } else {
-            let mut cells = [0; 9];
-            for (k, c) in cells.iter_mut().enumerate() {
-                let (dx, dy) = (k as i32 % 3 - 1, k as i32 / 3 - 1);
-                *c = self.cells.index(cx + dx, cy + dy);
-            }
+            let g = &self.cells;
+            let xs = [g.wrap(cx - 1), g.wrap(cx), g.wrap(cx + 1)];
+            let ys = [g.wrap(cy - 1), g.wrap(cy), g.wrap(cy + 1)];
+            let cells: [u32; 9] = std::array::from_fn(|k| g.index_wrapped(xs[k % 3], ys[k / 3]));
             self.scan_cells(i, &cells, &mut next);
         }
         self.disks[i].next = next;
@@ -494,61 +475,60 @@ impl Engine {
         self.queue.set(i, next.t.min(crossing_t));
     }
 
-    /// Disk `i`'s next cell crossing (time, direction), from its reference frame, where
-    /// the cell boundaries lie at k·w: never before now.
+    /// Disk `i`'s next cell crossing: its time (never before now) and the step (dx, dy)
+    /// to the cell it enters, from its reference frame, where the cell boundaries lie at
+    /// k·w. Written as selections: a velocity's sign is data a branch predictor cannot
+    /// guess.
     #[inline]
-    fn next_crossing(&self, i: usize) -> (f64, Crossing) {
+    fn next_crossing(&self, i: usize) -> (f64, (i32, i32)) {
         let d = &self.disks[i].state;
         let w = self.cells.width;
         let (ix, iy) = self.cells.coords(i as u32);
+        // Time to the boundary ahead along one axis; +∞ at rest along it.
         let cross = |r: f64, v: f64, c: i32| -> f64 {
-            if v > 0.0 {
-                d.t + ((c + 1) as f64 * w - r) / v
-            } else if v < 0.0 {
-                d.t + (c as f64 * w - r) / v
-            } else {
+            let edge = if v > 0.0 { c + 1 } else { c };
+            let t = d.t + (edge as f64 * w - r) / v;
+            let t = if t < self.now { self.now } else { t };
+            if v == 0.0 {
                 f64::INFINITY
+            } else {
+                t
             }
         };
-        let tx = cross(d.x, d.vx, ix).max(self.now);
-        let ty = cross(d.y, d.vy, iy).max(self.now);
-        if tx <= ty {
-            let dir = if d.vx > 0.0 {
-                Crossing::PlusX
-            } else {
-                Crossing::MinusX
-            };
-            (tx, dir)
+        let (tx, ty) = (cross(d.x, d.vx, ix), cross(d.y, d.vy, iy));
+        let sign = |v: f64| if v > 0.0 { 1 } else { -1 };
+        let along_x = tx <= ty;
+        let t = if along_x { tx } else { ty };
+        let step = if along_x {
+            (sign(d.vx), 0)
         } else {
-            let dir = if d.vy > 0.0 {
-                Crossing::PlusY
-            } else {
-                Crossing::MinusY
-            };
-            (ty, dir)
-        }
+            (0, sign(d.vy))
+        };
+        (t, step)
     }
 
     /// Improves `next` with disk `i`'s collisions with the disks filed in `cells`. The
-    /// members are gathered first, and their records requested from memory as they are
-    /// found, so that the loads overlap instead of following one another.
+    /// members are gathered first (a fixed copy per cell, see [`CellGrid::gather`]), then
+    /// their records are requested from memory all at once, so that the loads overlap
+    /// instead of following one another.
     #[inline]
     fn scan_cells(&self, i: usize, cells: &[u32], next: &mut Prediction) {
-        const BATCH: usize = 64;
-        let mut found = [0u32; BATCH];
+        const ROOM: usize = 9 * crate::cells::INLINE;
+        let mut found = [0u32; ROOM];
+        let mut crowded = Vec::new();
         let mut k = 0;
+        debug_assert!(cells.len() <= 9);
         for &c in cells {
-            self.cells.for_each_in(c, |j| {
-                prefetch(&self.disks[j as usize]);
-                found[k] = j;
-                k += 1;
-                if k == BATCH {
-                    self.improve(i, &found, next);
-                    k = 0;
-                }
-            });
+            k = self.cells.gather(c, &mut found, k, &mut crowded);
         }
-        self.improve(i, &found[..k], next);
+        let found = &found[..k];
+        for &j in found {
+            prefetch(&self.disks[j as usize]);
+        }
+        self.improve(i, found, next);
+        if !crowded.is_empty() {
+            self.improve(i, &crowded, next);
+        }
     }
 
     /// Improves `next` with disk `i`'s collisions with the disks `others`. The result does
@@ -563,17 +543,17 @@ impl Engine {
                 continue;
             }
             let dj = &self.disks[j as usize].state;
-            if let Some(t) = predict_pair(di, dj, &bx, sigma2) {
-                // Never in the past (a safety net for round-off: the pair would have
-                // been found touching earlier).
-                let t = t.max(now);
-                if (t < next.t || (t == next.t && j < next.partner)) && !self.skipped(i, j) {
-                    *next = Prediction {
-                        t,
-                        partner: j,
-                        partner_count: dj.count,
-                    };
-                }
+            let t = pair_contact_time(di, dj, &bx, sigma2);
+            // Never in the past (a safety net for round-off: the pair would have been
+            // found touching earlier). +∞ (never) loses every comparison below.
+            let t = if t < now { now } else { t };
+            let tie = t == next.t && t != f64::INFINITY && j < next.partner;
+            if (t < next.t || tie) && !self.skipped(i, j) {
+                *next = Prediction {
+                    t,
+                    partner: j,
+                    partner_count: dj.count,
+                };
             }
         }
     }

@@ -37,17 +37,24 @@ struct Group {
     slot: [u32; LANES],
 }
 
-/// The earliest of eight (time, slot) pairs and its lane; of equal times, the first lane
-/// (which holds the lower slots).
-#[inline]
+/// The earliest of eight times and its lane; of equal times, the first lane (which holds
+/// the lower slots).
+///
+/// A tree of pairwise minima written as selections, so that the compiler can use
+/// conditional moves: which lane wins is data a branch predictor cannot guess. At every
+/// step the left operand holds the lower lanes, so a tie keeps it.
+#[inline(always)]
 fn winner(t: &[f64; LANES]) -> (f64, usize) {
-    let mut best = (t[0], 0);
-    for (lane, &x) in t.iter().enumerate().skip(1) {
-        if x < best.0 {
-            best = (x, lane);
-        }
+    #[inline(always)]
+    fn min2(a: (f64, usize), b: (f64, usize)) -> (f64, usize) {
+        let left = a.0 <= b.0;
+        (if left { a.0 } else { b.0 }, if left { a.1 } else { b.1 })
     }
-    best
+    let a = min2((t[0], 0), (t[1], 1));
+    let b = min2((t[2], 2), (t[3], 3));
+    let c = min2((t[4], 4), (t[5], 5));
+    let d = min2((t[6], 6), (t[7], 7));
+    min2(min2(a, b), min2(c, d))
 }
 
 /// Earliest-event queue over a fixed set of slots: the 8-ary tree described above.
