@@ -73,14 +73,14 @@ impl CellGrid {
         CellGrid {
             nc,
             width: l / nc as f64,
-            cells: vec![
+            cells: crate::memory::filled(
+                nc as usize * nc as usize,
                 Cell {
                     n: 0,
-                    ids: [NONE; INLINE]
-                };
-                nc as usize * nc as usize
-            ],
-            coords: vec![(0, 0); n_disks],
+                    ids: [NONE; INLINE],
+                },
+            ),
+            coords: crate::memory::filled(n_disks, (0, 0)),
             spill: HashMap::default(),
         }
     }

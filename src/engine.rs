@@ -149,11 +149,9 @@ pub struct Engine {
 impl Engine {
     /// An engine at t = 0 for a validated config and its initial state.
     pub fn new(config: &Config, init: &InitialState) -> Self {
-        let disks = init
-            .pos
-            .iter()
-            .zip(&init.vel)
-            .map(|(p, v)| Disk {
+        let disks = crate::memory::collected(
+            init.pos.len(),
+            init.pos.iter().zip(&init.vel).map(|(p, v)| Disk {
                 state: DiskState {
                     x: p.x,
                     y: p.y,
@@ -163,8 +161,8 @@ impl Engine {
                     count: 0,
                 },
                 next: Prediction::NONE,
-            })
-            .collect();
+            }),
+        );
         Self::from_records(config, disks, 0.0, 0, 0.0)
     }
 
@@ -179,13 +177,13 @@ impl Engine {
         collisions: u64,
         dissipated: f64,
     ) -> Self {
-        let disks = disks
-            .into_iter()
-            .map(|state| Disk {
+        let disks = crate::memory::collected(
+            disks.len(),
+            disks.into_iter().map(|state| Disk {
                 state,
                 next: Prediction::NONE,
-            })
-            .collect();
+            }),
+        );
         Self::from_records(config, disks, now, collisions, dissipated)
     }
 

@@ -23,6 +23,7 @@ pub mod error;
 pub mod geometry;
 pub mod init;
 pub mod log;
+pub mod memory;
 pub mod observer;
 pub mod progress;
 pub mod queue;

@@ -75,7 +75,7 @@ impl EventQueue {
     pub fn new(slots: usize) -> Self {
         assert!(slots >= 1 && slots < u32::MAX as usize);
         let lines = slots.div_ceil(LANES);
-        let leaves = vec![Line([f64::INFINITY; LANES]); lines];
+        let leaves = crate::memory::filled(lines, Line([f64::INFINITY; LANES]));
         let mut groups = Vec::new();
         // Level 0's lane k of group g stands for leaf line 8g + k, whose first slot wins
         // an all-empty line.
@@ -84,15 +84,16 @@ impl EventQueue {
         let mut level = 0;
         while nodes > 1 {
             let count = nodes.div_ceil(LANES);
-            let level_groups = (0..count)
-                .map(|g| Group {
+            let level_groups = crate::memory::collected(
+                count,
+                (0..count).map(|g| Group {
                     t: [f64::INFINITY; LANES],
                     slot: std::array::from_fn(|k| {
                         let node = g * LANES + k;
                         first_slot_of(node, level).min(u32::MAX as usize) as u32
                     }),
-                })
-                .collect();
+                }),
+            );
             groups.push(level_groups);
             nodes = count;
             level += 1;
