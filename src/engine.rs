@@ -21,13 +21,13 @@
 //!
 //! [`fly`]: crate::geometry::fly
 
-use crate::calendar::CalendarQueue as EventQueue;
 use crate::cells::CellGrid;
 use crate::collision::{collide, energy_loss, pair_contact_time, DiskState};
 use crate::config::Config;
 use crate::geometry::{PeriodicBox, Vec2};
 use crate::init::InitialState;
 use crate::observer::{CollisionEvent, Derived, StateView};
+use crate::queue::EventQueue;
 use crate::restitution::Law;
 
 /// Target cell width in diameters. Wider cells mean fewer crossings but more pairs.

@@ -13,7 +13,6 @@
 //!   [`stats`] (temperature against theory, collisions, velocity distributions, clustering),
 //!   [`render`] (snapshot pictures and plots), [`diff`] (two logs compared).
 
-pub mod calendar;
 pub mod cells;
 pub mod check;
 pub mod collision;
