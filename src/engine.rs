@@ -26,25 +26,13 @@ use crate::collision::{collide, energy_loss, pair_contact_time, DiskState};
 use crate::config::Config;
 use crate::geometry::{PeriodicBox, Vec2};
 use crate::init::InitialState;
+use crate::memory::prefetch;
 use crate::observer::{CollisionEvent, Derived, StateView};
 use crate::queue::EventQueue;
 use crate::restitution::Law;
 
 /// Target cell width in diameters. Wider cells mean fewer crossings but more pairs.
 pub const CELL_TARGET: f64 = 2.0;
-
-/// Asks the CPU to bring `x`'s cache line in (a hint; no effect on results).
-#[inline(always)]
-fn prefetch<T>(x: &T) {
-    #[cfg(target_arch = "x86_64")]
-    // SAFETY: a prefetch is only a hint to the cache; it reads nothing and cannot fault.
-    unsafe {
-        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-        _mm_prefetch::<_MM_HINT_T0>(x as *const T as *const i8);
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = x;
-}
 
 /// A disk's best predicted collision.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -79,6 +67,25 @@ impl Disk {
     #[inline]
     pub fn state(&self) -> &DiskState {
         &self.state
+    }
+}
+
+/// The disks of up to nine cells: the first [`crate::cells::INLINE`] of each cell in
+/// `ids[..len]`, those past them (crowded cells) in `crowded`.
+#[derive(Debug)]
+struct Gathered {
+    ids: [u32; 9 * crate::cells::INLINE],
+    len: usize,
+    crowded: Vec<u32>,
+}
+
+impl Default for Gathered {
+    fn default() -> Self {
+        Gathered {
+            ids: [0; 9 * crate::cells::INLINE],
+            len: 0,
+            crowded: Vec::new(),
+        }
     }
 }
 
@@ -340,10 +347,13 @@ impl Engine {
                 });
             }
             let i = slot;
+            // Whatever the event, it ends by rescheduling slot i.
+            self.queue.prefetch(i);
             let next = self.disks[i].next;
             if next.t == t {
                 // The collision (it wins a tie with the crossing).
                 let j = next.partner as usize;
+                self.queue.prefetch(j);
                 if self.disks[j].state.count != next.partner_count {
                     self.counters.invalidated += 1;
                     self.predict(i);
@@ -424,8 +434,7 @@ impl Engine {
         self.dissipated += loss;
         let index = self.counters.collisions;
         self.counters.collisions += 1;
-        self.predict(i);
-        self.predict(j);
+        self.predict_two(i, j);
         Some(CollisionEvent {
             index,
             t,
@@ -445,32 +454,64 @@ impl Engine {
     /// Plans disk `i` afresh from now on: its best collision with the disks of the 3 × 3
     /// neighbouring cells and its next crossing; files the earlier in its queue slot.
     fn predict(&mut self, i: usize) {
+        let (cells, k) = self.block(i);
         let mut next = Prediction::NONE;
-        let (cx, cy) = self.cells.coords(i as u32);
-        if self.cells.nc < 3 {
-            // Fewer than three cells per side: visit each neighbour cell once.
+        self.scan_cells(i, &cells[..k], &mut next);
+        self.schedule_disk(i, next);
+    }
+
+    /// [`predict`](Self::predict) for the two disks of a collision, interleaved: both
+    /// neighbourhoods are gathered and requested from memory before either is scanned,
+    /// so that their loads overlap.
+    fn predict_two(&mut self, i: usize, j: usize) {
+        let (ci, ki) = self.block(i);
+        let (cj, kj) = self.block(j);
+        let mut found_i = Gathered::default();
+        let mut found_j = Gathered::default();
+        self.gather(&ci[..ki], &mut found_i);
+        self.gather(&cj[..kj], &mut found_j);
+        let (mut next_i, mut next_j) = (Prediction::NONE, Prediction::NONE);
+        self.improve_gathered(i, &found_i, &mut next_i);
+        self.improve_gathered(j, &found_j, &mut next_j);
+        self.schedule_disk(i, next_i);
+        self.schedule_disk(j, next_j);
+    }
+
+    /// Stores disk `i`'s best collision and files the earlier of it and the next
+    /// crossing in the disk's queue slot.
+    #[inline]
+    fn schedule_disk(&mut self, i: usize, next: Prediction) {
+        self.disks[i].next = next;
+        let (crossing_t, _) = self.next_crossing(i);
+        self.queue.set(i, next.t.min(crossing_t));
+    }
+
+    /// The cells of disk `i`'s 3 × 3 block, each once (fewer than 9 when the grid has
+    /// fewer than three cells per side), and how many there are.
+    #[inline]
+    fn block(&self, i: usize) -> ([u32; 9], usize) {
+        let g = &self.cells;
+        let (cx, cy) = g.coords(i as u32);
+        if g.nc < 3 {
             let mut cells = [u32::MAX; 9];
             let mut k = 0;
             for dy in -1..=1 {
                 for dx in -1..=1 {
-                    let c = self.cells.index(cx + dx, cy + dy);
+                    let c = g.index(cx + dx, cy + dy);
                     if !cells[..k].contains(&c) {
                         cells[k] = c;
                         k += 1;
                     }
                 }
             }
-            self.scan_cells(i, &cells[..k], &mut next);
-        } else {
-            let g = &self.cells;
-            let xs = [g.wrap(cx - 1), g.wrap(cx), g.wrap(cx + 1)];
-            let ys = [g.wrap(cy - 1), g.wrap(cy), g.wrap(cy + 1)];
-            let cells: [u32; 9] = std::array::from_fn(|k| g.index_wrapped(xs[k % 3], ys[k / 3]));
-            self.scan_cells(i, &cells, &mut next);
+            return (cells, k);
         }
-        self.disks[i].next = next;
-        let (crossing_t, _) = self.next_crossing(i);
-        self.queue.set(i, next.t.min(crossing_t));
+        let xs = [g.wrap(cx - 1), g.wrap(cx), g.wrap(cx + 1)];
+        let ys = [g.wrap(cy - 1), g.wrap(cy), g.wrap(cy + 1)];
+        (
+            std::array::from_fn(|k| g.index_wrapped(xs[k % 3], ys[k / 3])),
+            9,
+        )
     }
 
     /// Disk `i`'s next cell crossing: its time (never before now) and the step (dx, dy)
@@ -505,27 +546,35 @@ impl Engine {
         (t, step)
     }
 
-    /// Improves `next` with disk `i`'s collisions with the disks filed in `cells`. The
-    /// members are gathered first (a fixed copy per cell, see [`CellGrid::gather`]), then
-    /// their records are requested from memory all at once, so that the loads overlap
-    /// instead of following one another.
+    /// Improves `next` with disk `i`'s collisions with the disks filed in `cells`.
     #[inline]
     fn scan_cells(&self, i: usize, cells: &[u32], next: &mut Prediction) {
-        const ROOM: usize = 9 * crate::cells::INLINE;
-        let mut found = [0u32; ROOM];
-        let mut crowded = Vec::new();
-        let mut k = 0;
+        let mut found = Gathered::default();
+        self.gather(cells, &mut found);
+        self.improve_gathered(i, &found, next);
+    }
+
+    /// Collects the disks filed in `cells` (a fixed copy per cell, see
+    /// [`CellGrid::gather`]) and requests their records from memory all at once, so
+    /// that the loads overlap instead of following one another.
+    #[inline]
+    fn gather(&self, cells: &[u32], out: &mut Gathered) {
         debug_assert!(cells.len() <= 9);
+        let mut k = 0;
         for &c in cells {
-            k = self.cells.gather(c, &mut found, k, &mut crowded);
+            k = self.cells.gather(c, &mut out.ids, k, &mut out.crowded);
         }
-        let found = &found[..k];
-        for &j in found {
+        out.len = k;
+        for &j in &out.ids[..k] {
             prefetch(&self.disks[j as usize]);
         }
-        self.improve(i, found, next);
-        if !crowded.is_empty() {
-            self.improve(i, &crowded, next);
+    }
+
+    #[inline]
+    fn improve_gathered(&self, i: usize, found: &Gathered, next: &mut Prediction) {
+        self.improve(i, &found.ids[..found.len], next);
+        if !found.crowded.is_empty() {
+            self.improve(i, &found.crowded, next);
         }
     }
 

@@ -1,4 +1,5 @@
-//! Large arrays backed by transparent huge pages where the OS offers them.
+//! Large arrays backed by transparent huge pages where the OS offers them, and the
+//! prefetch hint the engine gives for lines it will read soon.
 //!
 //! The engine's per-disk and per-cell arrays are read at random, one cache line per
 //! access. With 4 KiB pages every such access beyond a few megabytes also misses the
@@ -7,6 +8,19 @@
 //! that the kernel backs them with huge pages when it can (it works with
 //! `transparent_hugepage` set to `madvise` or `always`). Elsewhere, or when the kernel
 //! declines, they are ordinary vectors: only speed depends on it, never a result.
+
+/// Asks the CPU to bring `x`'s cache line in (a hint; no effect on results).
+#[inline(always)]
+pub fn prefetch<T>(x: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch is only a hint to the cache; it reads nothing and cannot fault.
+    unsafe {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        _mm_prefetch::<_MM_HINT_T0>(x as *const T as *const i8);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = x;
+}
 
 /// Smallest array worth marking (one huge page).
 const HUGE_PAGE: usize = 2 << 20;

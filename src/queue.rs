@@ -154,6 +154,23 @@ impl EventQueue {
     pub fn peek(&self) -> (usize, f64) {
         (self.root.1 as usize, self.root.0)
     }
+
+    /// Asks the CPU to bring in the lines a [`set`](Self::set) of `slot` will read first
+    /// (its leaf line and the group above it): a hint, for when the set is known to come.
+    #[inline]
+    pub fn prefetch(&self, slot: usize) {
+        let node = slot / LANES;
+        if let Some(line) = self.leaves.get(node) {
+            crate::memory::prefetch(line);
+        }
+        if let Some(g) = self
+            .groups
+            .first()
+            .and_then(|level| level.get(node / LANES))
+        {
+            crate::memory::prefetch(g);
+        }
+    }
 }
 
 impl Queue for EventQueue {
