@@ -36,7 +36,9 @@ pub fn initial_state(config: &Config) -> Result<InitialState> {
 fn place_disks(config: &Config, bx: &PeriodicBox, rng: &mut Rng) -> Result<Vec<Vec2>> {
     let n = config.n as usize;
     let sigma = config.sigma;
-    let mut grid = CellGrid::new(n, bx.l, sigma, sigma);
+    // Cells two diameters wide (any width ≥ σ finds every overlap): half the memory per
+    // disk of σ-wide ones' four times as many cells, and the same placement.
+    let mut grid = CellGrid::new(n, bx.l, 2.0 * sigma, sigma);
     let mut pos: Vec<Vec2> = Vec::with_capacity(n);
     for i in 0..n {
         let mut attempts = 0;

@@ -112,7 +112,9 @@ fn find(parent: &mut [u32], mut i: u32) -> u32 {
 fn largest_cluster(pos: &[Vec2], l: f64, cutoff: f64) -> usize {
     let n = pos.len();
     let bx = PeriodicBox { l };
-    let mut grid = CellGrid::new(n, l, cutoff, cutoff);
+    // Cells at least two cutoffs wide (any width ≥ the cutoff finds every link): a
+    // quarter as many cells as cutoff-wide ones.
+    let mut grid = CellGrid::new(n, l, 2.0 * cutoff, cutoff);
     for (i, p) in pos.iter().enumerate() {
         grid.insert(i as u32, grid.coord(p.x), grid.coord(p.y));
     }
