@@ -3,9 +3,12 @@
 //! Each disk is one 64-byte record, one cache line: its reference state (position at its
 //! own last collision time, wrapped into the box; velocity; that time; its collision
 //! count) and its best predicted collision (time, partner, the partner's count then).
-//! Its cell coordinates are kept in the [`CellGrid`], whose cells are 16-byte records. So an
-//! event touches one line of the disk and one of the grid, plus one line per neighbour
-//! visited and its link. Disks are streamed lazily: nothing moves between events,
+//! Its cell coordinates are kept in the [`CellGrid`], whose cells are 16-byte records
+//! holding their members' ids. So an event touches the disk's line, the lines of the
+//! cells it scans (three rows of three adjacent cells), one line per neighbour, and a
+//! queue path; the loads it can foresee (the queue lines of its final reschedule, the
+//! neighbours' records) are requested early so that they overlap. Disks are streamed
+//! lazily: nothing moves between events,
 //! positions are computed on demand with [`fly`]. Cell crossings only change the cell a
 //! disk is filed in, never its reference state, so replay from the collision records
 //! alone is exact.
@@ -31,8 +34,23 @@ use crate::observer::{CollisionEvent, Derived, StateView};
 use crate::queue::EventQueue;
 use crate::restitution::Law;
 
-/// Target cell width in diameters. Wider cells mean fewer crossings but more pairs.
+/// Target cell width in diameters for dilute gases. Wider cells mean fewer crossings but
+/// more pairs per scan.
 pub const CELL_TARGET: f64 = 2.0;
+
+/// Packing fraction up to which cells are [`CELL_TARGET`] wide.
+const CELL_TARGET_ETA: f64 = 0.15;
+
+/// The target cell width for packing fraction `eta`: [`CELL_TARGET`] diameters up to
+/// η = 0.15, narrower above, w = 2σ·√(0.15/η), so that a cell holds on average what it
+/// holds at η = 0.15 (n w² ≈ 0.76 disks: nearly always within the three a cell record
+/// keeps itself). A denser gas has a shorter free path, so the extra crossings cost less
+/// than the pairs and crowded cells saved. (The grid never goes below σ.) Measured at
+/// N = 10⁵ (M collisions/s, 2σ → this width): η = 0.3 0.82 → 0.94, η = 0.5 0.71 → 1.18,
+/// η = 0.2 flat; and at η = 0.15, 1.63σ was slower than 2σ (0.59 against 0.70).
+pub fn cell_target(eta: f64, sigma: f64) -> f64 {
+    CELL_TARGET * sigma * (CELL_TARGET_ETA / eta.max(CELL_TARGET_ETA)).sqrt()
+}
 
 /// A disk's best predicted collision.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -206,7 +224,7 @@ impl Engine {
         let cells = CellGrid::new(
             n,
             l,
-            CELL_TARGET * config.sigma,
+            cell_target(config.eta, config.sigma),
             config.sigma * (1.0 + 1e-9),
         );
         let mut e = Engine {
