@@ -8,10 +8,9 @@
 //! cells it scans (three rows of three adjacent cells), one line per neighbour, and a
 //! queue path; the loads it can foresee (the queue lines of its final reschedule, the
 //! neighbours' records) are requested early so that they overlap. Disks are streamed
-//! lazily: nothing moves between events,
-//! positions are computed on demand with [`fly`]. Cell crossings only change the cell a
-//! disk is filed in, never its reference state, so replay from the collision records
-//! alone is exact.
+//! lazily: nothing moves between events, positions are computed on demand with [`fly`].
+//! Cell crossings only change the cell a disk is filed in, never its reference state, so
+//! replay from the collision records alone is exact.
 //!
 //! Every disk has exactly one scheduled event, the earlier of its best predicted
 //! collision and its next cell crossing, held in one [`EventQueue`] slot. A predicted
@@ -193,8 +192,9 @@ impl Engine {
 
     /// An engine that continues from `disks` (reference states, by id) at time `now`,
     /// after `collisions` collisions that dissipated `dissipated`. Because every pair is
-    /// predicted from the reference states alone ([`crate::collision::predict_pair`]), it executes exactly
-    /// the collisions an engine that got there by itself would have executed next.
+    /// predicted from the reference states alone ([`crate::collision::predict_pair`]), it
+    /// executes exactly the collisions an engine that got there by itself would have
+    /// executed next.
     pub fn from_state(
         config: &Config,
         disks: Vec<DiskState>,
