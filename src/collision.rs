@@ -27,9 +27,11 @@ pub fn time_to_contact(r: Vec2, v: Vec2, sigma2: f64) -> Option<f64> {
     (dt != f64::INFINITY).then_some(dt)
 }
 
-/// [`time_to_contact`] as a plain number, +∞ for never (and for NaN input), computed
-/// without branches: the engine evaluates it for every neighbour, and whether a pair
-/// approaches is data a branch predictor cannot guess. Same value to the bit.
+/// [`time_to_contact`] as a plain number, +∞ for never (and for NaN input), written with
+/// selections instead of early returns: the engine evaluates it for every neighbour, and
+/// whether a pair approaches is data a branch predictor cannot guess. (The compiler keeps
+/// one branch, for the final "hit or never"; forcing that one into a mask measured
+/// slower.) Same value to the bit.
 #[inline]
 pub fn contact_delay(r: Vec2, v: Vec2, sigma2: f64) -> f64 {
     let b = r.dot(v);
@@ -168,7 +170,7 @@ pub fn predict_pair(a: &DiskState, b: &DiskState, bx: &PeriodicBox, sigma2: f64)
     (t != f64::INFINITY).then_some(t)
 }
 
-/// [`predict_pair`] as a plain number, +∞ for never, without branches on the data (see
+/// [`predict_pair`] as a plain number, +∞ for never, written with selections (see
 /// [`contact_delay`]). Same value to the bit.
 #[inline]
 pub fn pair_contact_time(a: &DiskState, b: &DiskState, bx: &PeriodicBox, sigma2: f64) -> f64 {
