@@ -158,26 +158,47 @@ impl DiskState {
 
 /// When disks `a` and `b` will touch, if they do, as an absolute time: from their
 /// positions at t* = max(t_a, t_b), the later of their reference times,
-/// t = t* + [`time_to_contact`].
+/// t = t* + [`time_to_contact`], in the periodic image in which the two are nearest at
+/// `now` (the time of the prediction, ≥ t*).
 ///
-/// A pure function of the two reference states, symmetric in `a` and `b` to the bit: the
-/// engine predicts every pair with it, so the time it schedules for a collision does not
-/// depend on when it made the prediction. That makes the collision stream a function of
-/// the state alone — a run resumed from a snapshot continues exactly as the original did.
+/// The image is taken at `now`, not at t*: a pair whose reference times lie far back
+/// (a dilute gas, long free flights) may have drifted by more than half a box since t*,
+/// and the image nearest then is not the one in which they meet. For two disks in
+/// neighbouring cells of a grid of at least four cells per side, which is when the
+/// engine predicts a pair, the nearest image at `now` is the same whenever `now` is taken,
+/// so the result is a function of the two reference states alone, symmetric in `a` and
+/// `b` to the bit: the time the engine schedules for a collision does not depend on when
+/// it made the prediction. That makes the collision stream a function of the state alone
+/// — a run resumed from a snapshot continues exactly as the original did.
 #[inline]
-pub fn predict_pair(a: &DiskState, b: &DiskState, bx: &PeriodicBox, sigma2: f64) -> Option<f64> {
-    let t = pair_contact_time(a, b, bx, sigma2);
+pub fn predict_pair(
+    a: &DiskState,
+    b: &DiskState,
+    bx: &PeriodicBox,
+    sigma2: f64,
+    now: f64,
+) -> Option<f64> {
+    let t = pair_contact_time(a, b, bx, sigma2, now);
     (t != f64::INFINITY).then_some(t)
 }
 
 /// [`predict_pair`] as a plain number, +∞ for never, written with selections (see
 /// [`contact_delay`]). Same value to the bit.
 #[inline]
-pub fn pair_contact_time(a: &DiskState, b: &DiskState, bx: &PeriodicBox, sigma2: f64) -> f64 {
+pub fn pair_contact_time(
+    a: &DiskState,
+    b: &DiskState,
+    bx: &PeriodicBox,
+    sigma2: f64,
+    now: f64,
+) -> f64 {
     // The later reference time (times are never NaN; written as a selection).
     let t_star = if b.t > a.t { b.t } else { a.t };
-    let r = bx.separation(a.position_at(t_star), b.position_at(t_star));
-    t_star + contact_delay(r, a.velocity() - b.velocity(), sigma2)
+    let d = a.position_at(t_star) - b.position_at(t_star);
+    let v = a.velocity() - b.velocity();
+    let at_now = d + v * (now - t_star);
+    let r = Vec2::new(bx.image(d.x, at_now.x), bx.image(d.y, at_now.y));
+    t_star + contact_delay(r, v, sigma2)
 }
 
 /// Collides disks `a` and `b` at time `t`: streams both to `t`, applies the restitution
@@ -420,10 +441,10 @@ mod tests {
             {
                 continue; // overlapping: not a state the engine can be in
             }
-            let ab = predict_pair(&a, &b, &bx, 1.0);
+            let ab = predict_pair(&a, &b, &bx, 1.0, t_star);
             assert_eq!(
                 ab.map(f64::to_bits),
-                predict_pair(&b, &a, &bx, 1.0).map(f64::to_bits)
+                predict_pair(&b, &a, &bx, 1.0, t_star).map(f64::to_bits)
             );
             if let Some(t) = ab {
                 hits += 1;
@@ -433,6 +454,44 @@ mod tests {
             }
         }
         assert!(hits > 100);
+    }
+
+    /// A long flight: at t* = 0 the nearest image of the pair is the one across the
+    /// boundary, in which they move apart; they meet in the other one, where they are
+    /// nearest at the time of prediction. (Taking the image at t* missed such collisions,
+    /// and a dilute gas stopped colliding.)
+    #[test]
+    fn the_image_is_the_one_nearest_at_prediction_time() {
+        let bx = PeriodicBox { l: 100.0 };
+        let a = DiskState {
+            x: 10.0,
+            y: 50.0,
+            vx: 1.0,
+            vy: 0.0,
+            t: 0.0,
+            count: 0,
+        };
+        let b = DiskState {
+            x: 80.0,
+            y: 50.0,
+            vx: 0.0,
+            vy: 0.0,
+            t: 0.0,
+            count: 0,
+        };
+        // At t = 0 a is 30 ahead of b across the boundary and moving away.
+        assert_eq!(predict_pair(&a, &b, &bx, 1.0, 0.0), None);
+        // At t = 50 a is 20 behind b: contact when the gap closes to 1, at t = 69.
+        let t = predict_pair(&a, &b, &bx, 1.0, 50.0).unwrap();
+        assert!((t - 69.0).abs() < 1e-12, "{t}");
+        assert_eq!(
+            predict_pair(&b, &a, &bx, 1.0, 50.0).map(f64::to_bits),
+            Some(t.to_bits())
+        );
+        // Any time at which the two are near gives the same prediction, to the bit.
+        for now in [31.0, 45.5, 60.0, 68.9] {
+            assert_eq!(predict_pair(&a, &b, &bx, 1.0, now), Some(t), "now {now}");
+        }
     }
 
     #[test]

@@ -608,7 +608,7 @@ impl Engine {
                 continue;
             }
             let dj = &self.disks[j as usize].state;
-            let t = pair_contact_time(di, dj, &bx, sigma2);
+            let t = pair_contact_time(di, dj, &bx, sigma2, now);
             // Never in the past (a safety net for round-off: the pair would have been
             // found touching earlier). +∞ (never) loses every comparison below.
             let t = if t < now { now } else { t };

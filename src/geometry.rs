@@ -47,6 +47,19 @@ impl PeriodicBox {
         }
     }
 
+    /// The separation component `d` shifted by the multiple of L that makes `near` (the
+    /// same separation at another time) a minimum image: d − L·round(near/L). Used to
+    /// follow a pair in the image where it is near now. When `near` is within ±L/2, `d`
+    /// as it is.
+    #[inline]
+    pub fn image(&self, d: f64, near: f64) -> f64 {
+        if near.abs() < 0.5 * self.l {
+            d
+        } else {
+            d - self.l * (near / self.l).round()
+        }
+    }
+
     /// Minimum-image separation vector r₁ − r₂.
     #[inline]
     pub fn separation(&self, r1: Vec2, r2: Vec2) -> Vec2 {

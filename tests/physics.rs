@@ -3,7 +3,7 @@
 mod common;
 
 use common::{small, Collector};
-use granlog::engine::{Engine, Event};
+use granlog::engine::{Engine, Event, Scheduled};
 use granlog::geometry::Vec2;
 use granlog::init::initial_state;
 use granlog::restitution::Law;
@@ -64,15 +64,24 @@ fn elastic_conserves_energy_and_momentum_and_never_overlaps() {
     assert!(p.length() / p_scale < 1e-12, "momentum {p}");
 }
 
-#[test]
-fn elastic_collision_rate_matches_enskog() {
-    let (n, eta) = (2000u64, 0.1);
-    let config = small(n, eta, Law::Elastic, 1e9, 12);
+/// Elastic gas of `n` disks at `eta`: the collision frequency over 200 collisions per
+/// particle, after 20 to equilibrate, against Enskog's, within 3 %.
+fn assert_collision_rate_is_enskog(n: u64, eta: f64, seed: u64) {
+    let config = small(n, eta, Law::Elastic, 1e9, seed);
     let mut engine = engine_for(&config);
-    // Equilibrate for 20 collisions per particle, then count.
+    // A gas that stops colliding fails here instead of running for ever: the run must be
+    // done well before ten times the time Enskog's frequency gives it.
+    let expected = 220.0 / theory::enskog_frequency(eta, 1.0, 1.0, 1.0);
+    engine.schedule(Scheduled::Stop, 10.0 * expected);
     let run_to = |engine: &mut Engine, collisions: u64| {
         while engine.counters().collisions < collisions {
-            engine.next_event();
+            if let Event::Scheduled(_) | Event::Exhausted = engine.next_event() {
+                panic!(
+                    "{} collisions at t = {} (expected {collisions} by about {expected})",
+                    engine.counters().collisions,
+                    engine.now()
+                );
+            }
         }
     };
     run_to(&mut engine, 20 * n / 2);
@@ -83,11 +92,24 @@ fn elastic_collision_rate_matches_enskog() {
     let temperature = engine.kinetic_energy() / n as f64;
     let enskog = theory::enskog_frequency(eta, 1.0, 1.0, temperature);
     let rel = measured / enskog - 1.0;
-    eprintln!("collision frequency {measured:.5}, Enskog {enskog:.5}, rel. diff {rel:+.4}");
+    eprintln!("N {n}, eta {eta}: collision frequency {measured:.5}, Enskog {enskog:.5}, rel. diff {rel:+.4}");
     assert!(
         rel.abs() < 0.03,
         "rate {measured} vs Enskog {enskog} ({rel:+.4})"
     );
+}
+
+#[test]
+fn elastic_collision_rate_matches_enskog() {
+    assert_collision_rate_is_enskog(2000, 0.1, 12);
+}
+
+/// A dilute gas: free flights of many box lengths between a disk's collisions, so pairs
+/// meet in a periodic image other than the one nearest at their reference times. (Taking
+/// the image there made this gas stop colliding after about 5 collisions per particle.)
+#[test]
+fn dilute_collision_rate_matches_enskog() {
+    assert_collision_rate_is_enskog(200, 0.002, 13);
 }
 
 #[test]
