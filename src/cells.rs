@@ -299,6 +299,7 @@ mod tests {
                 .wrapping_add(1442695040888963407);
             ((state >> 33) % m) as i32
         };
+        let mut saw_crowded = false;
         for step in 0..20_000 {
             let i = next(n as u64) as u32;
             // Mostly into cells 0 and 1, sometimes anywhere, sometimes past the box.
@@ -310,6 +311,7 @@ mod tests {
             g.move_to(i, cx, cy);
             cell_of[i as usize] = g.index(cx, cy);
             if step % 97 == 0 {
+                saw_crowded |= g.cells.iter().any(|c| c.n as usize > INLINE);
                 for c in 0..16 {
                     let want: Vec<u32> = (0..n).filter(|&j| cell_of[j as usize] == c).collect();
                     assert_eq!(sorted(g.members(c)), want, "cell {c} at step {step}");
@@ -322,7 +324,10 @@ mod tests {
                 }
             }
         }
-        assert!(g.spill.is_empty() || g.cells.iter().any(|c| c.n as usize > INLINE));
+        // The side table was used and checked, and it holds exactly the crowded cells.
+        assert!(saw_crowded, "no cell ever held more than {INLINE} disks");
+        let crowded = g.cells.iter().filter(|c| c.n as usize > INLINE).count();
+        assert_eq!(g.spill.len(), crowded);
     }
 
     #[test]
