@@ -187,12 +187,12 @@ impl Config {
             ));
         }
         let l = crate::theory::box_length(self.n, eta, sigma);
-        if l < 2.0 * sigma {
+        if l < crate::engine::min_box_side(sigma) {
             return Err(Error::config(
                 "n",
                 format!(
-                    "box side {l:.3} is less than two diameters: use more disks or a lower \
-                     packing fraction"
+                    "box side {l:.3} is less than four diameters, where a pair can meet in \
+                     more than one periodic image: use more disks or a lower packing fraction"
                 ),
             ));
         }
@@ -291,6 +291,19 @@ mod tests {
     }
 
     #[test]
+    fn the_smallest_box_is_four_diameters() {
+        let mut c = Config {
+            n: 8,
+            eta: 0.3, // L = 4.58σ
+            ..Config::default()
+        };
+        c.validate().unwrap();
+        c.eta = 0.4; // L = 3.96σ
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("less than four diameters"), "{e}");
+    }
+
+    #[test]
     fn partial_files_take_defaults() {
         let c = Config::from_json(r#"{"n": 500, "stop": {"until_time": 3.0}}"#, "t").unwrap();
         assert_eq!(c.n, 500);
@@ -307,6 +320,14 @@ mod tests {
             ("eta", Box::new(|c| c.eta = 0.7)),
             ("eta", Box::new(|c| c.eta = f64::NAN)),
             ("n", Box::new(|c| c.n = 1)),
+            // 5 disks at 0.4: a box of 3.1 diameters, where a pair can meet in two images.
+            (
+                "n",
+                Box::new(|c| {
+                    c.n = 5;
+                    c.eta = 0.4
+                }),
+            ),
             ("t0", Box::new(|c| c.t0 = -1.0)),
             (
                 "restitution.eps_star",

@@ -21,6 +21,11 @@
 //! not stored: it is recomputed from the reference state and the cell coordinates when it
 //! is due. Two extra slots hold the next energy sample and the stop time.
 //!
+//! A disk is filed in the cell it crosses into only once it is [`crossing_margin`] past
+//! the edge, so one that a collision turns back does not cross straight back; the grid
+//! keeps at least [`MIN_CELLS_PER_SIDE`] cells per side, so that the periodic image a pair
+//! can meet in is the one in which it is nearest (see [`crate::collision::predict_pair`]).
+//!
 //! [`fly`]: crate::geometry::fly
 
 use crate::cells::CellGrid;
@@ -35,20 +40,69 @@ use crate::restitution::Law;
 
 /// Target cell width in diameters for dilute gases. Wider cells mean fewer crossings but
 /// more pairs per scan.
-pub const CELL_TARGET: f64 = 2.0;
+pub const CELL_TARGET: f64 = 2.5;
 
 /// Packing fraction up to which cells are [`CELL_TARGET`] wide.
-const CELL_TARGET_ETA: f64 = 0.15;
+const CELL_TARGET_ETA: f64 = 0.1;
 
 /// The target cell width for packing fraction `eta`: [`CELL_TARGET`] diameters up to
-/// η = 0.15, narrower above, w = 2σ·√(0.15/η), so that a cell holds on average what it
-/// holds at η = 0.15 (n w² ≈ 0.76 disks: nearly always within the three a cell record
+/// η = 0.1, narrower above, w = 2.5σ·√(0.1/η), so that a cell holds on average what it
+/// holds at η = 0.1 (n w² ≈ 0.8 disks: nearly always within the three a cell record
 /// keeps itself). A denser gas has a shorter free path, so the extra crossings cost less
 /// than the pairs and crowded cells saved. (The grid never goes below σ.) Measured at
-/// N = 10⁵ (M collisions/s, 2σ → this width): η = 0.3 0.82 → 0.94, η = 0.5 0.71 → 1.18,
-/// η = 0.2 flat; and at η = 0.15, 1.63σ was slower than 2σ (0.59 against 0.70).
+/// N = 10⁵ with the crossing margin (M collisions/s): η = 0.1, 2σ / 2.5σ / 3σ: 0.70 /
+/// 0.74 / 0.72 (N = 10⁶: 0.31 / 0.33 / 0.32); η = 0.3, 1.41σ / 1.77σ / 2.12σ: 1.08 / 0.99 /
+/// 0.85.
 pub fn cell_target(eta: f64, sigma: f64) -> f64 {
     CELL_TARGET * sigma * (CELL_TARGET_ETA / eta.max(CELL_TARGET_ETA)).sqrt()
+}
+
+/// Fewest cells per side the engine works with. Two disks in neighbouring cells are then
+/// less than half a box apart along each axis (with the crossing margin, see
+/// [`crossing_margin`]), so the periodic image in which they can meet is the nearest one,
+/// whenever it is looked for.
+pub const MIN_CELLS_PER_SIDE: u32 = 4;
+
+/// The narrowest cell: a diameter, and a hair for round-off.
+pub fn min_cell_width(sigma: f64) -> f64 {
+    sigma * (1.0 + 1e-9)
+}
+
+/// The smallest box side the engine accepts: [`MIN_CELLS_PER_SIDE`] of the narrowest
+/// cells. In a smaller box a pair can meet in more than one periodic image between two
+/// predictions, which one-image prediction would miss.
+pub fn min_box_side(sigma: f64) -> f64 {
+    MIN_CELLS_PER_SIDE as f64 * min_cell_width(sigma)
+}
+
+/// The engine's cell grid for `n` disks in a box of side `l`: cells about
+/// [`cell_target`] wide, but at least [`MIN_CELLS_PER_SIDE`] per side (the box is
+/// never smaller than [`min_box_side`]).
+fn engine_grid(n: usize, l: f64, eta: f64, sigma: f64) -> CellGrid {
+    let target = cell_target(eta, sigma).min(l / MIN_CELLS_PER_SIDE as f64);
+    let grid = CellGrid::new(n, l, target, min_cell_width(sigma));
+    debug_assert!(grid.nc >= MIN_CELLS_PER_SIDE || l < min_box_side(sigma));
+    grid
+}
+
+/// Share of the room a cell leaves beyond a diameter that [`crossing_margin`] uses.
+const MARGIN_SHARE: f64 = 0.49;
+
+/// How far past the edge of its cell a disk flies before it is filed in the next one:
+/// m = 0.49·(w − σ), and at most (nc/4 − 1)·w.
+///
+/// Two disks whose cells are not neighbours are then still more than
+/// w − 2m ≥ σ + 0.02·(w − σ) apart, so the 3 × 3 block still holds every partner; what
+/// is kept of the room is a safety margin for the round-off of crossing times. A disk
+/// that turns back soon after a crossing (a collision reverses it) does not cross
+/// straight back: it has 2m to go. This cuts the crossings by a quarter at 2σ-wide cells.
+/// The cap keeps two disks in neighbouring cells (less than 2w + 2m apart along an axis)
+/// within half a box, nc·w/2, of each other: no margin on a grid of four cells per side,
+/// the full one from six.
+pub fn crossing_margin(width: f64, sigma: f64, nc: u32) -> f64 {
+    let room = MARGIN_SHARE * (width - sigma).max(0.0);
+    let cap = (nc as f64 / MIN_CELLS_PER_SIDE as f64 - 1.0).max(0.0) * width;
+    room.min(cap)
 }
 
 /// A disk's best predicted collision.
@@ -162,6 +216,8 @@ pub struct Engine {
     disks: Vec<Disk>,
     // Each disk filed under its cell coordinates, unwrapped, in its reference frame.
     cells: CellGrid,
+    // How far past its cell's edges a disk flies before it is filed in the next cell.
+    margin: f64,
     // Tangent passes in force (almost always none).
     skips: Vec<Skip>,
     queue: EventQueue,
@@ -221,12 +277,7 @@ impl Engine {
     ) -> Self {
         let n = disks.len();
         let l = crate::theory::box_length(n as u64, config.eta, config.sigma);
-        let cells = CellGrid::new(
-            n,
-            l,
-            cell_target(config.eta, config.sigma),
-            config.sigma * (1.0 + 1e-9),
-        );
+        let cells = engine_grid(n, l, config.eta, config.sigma);
         let mut e = Engine {
             bx: PeriodicBox { l },
             sigma2: config.sigma * config.sigma,
@@ -235,6 +286,7 @@ impl Engine {
             n,
             now,
             disks,
+            margin: crossing_margin(cells.width, config.sigma, cells.nc),
             cells,
             skips: Vec::new(),
             queue: EventQueue::new(n + 2),
@@ -539,12 +591,16 @@ impl Engine {
     #[inline]
     fn next_crossing(&self, i: usize) -> (f64, (i32, i32)) {
         let d = &self.disks[i].state;
-        let w = self.cells.width;
+        let (w, m) = (self.cells.width, self.margin);
         let (ix, iy) = self.cells.coords(i as u32);
         // Time to the boundary ahead along one axis; +∞ at rest along it.
         let cross = |r: f64, v: f64, c: i32| -> f64 {
-            let edge = if v > 0.0 { c + 1 } else { c };
-            let t = d.t + (edge as f64 * w - r) / v;
+            let edge = if v > 0.0 {
+                (c + 1) as f64 * w + m
+            } else {
+                c as f64 * w - m
+            };
+            let t = d.t + (edge - r) / v;
             let t = if t < self.now { self.now } else { t };
             if v == 0.0 {
                 f64::INFINITY

@@ -397,3 +397,104 @@ fn touching_and_round_off_overlapping_pairs_at_the_start() {
         }
     }
 }
+
+/// The next collision of `disks` after `now` by brute force: every pair, in each of the
+/// nine periodic images around the one nearest at `now`. Returns (t, i, j), i < j.
+fn next_collision_brute_force(
+    disks: &[granlog::collision::DiskState],
+    bx: &granlog::geometry::PeriodicBox,
+    now: f64,
+) -> (f64, usize, usize) {
+    let mut best = (f64::INFINITY, 0, 0);
+    for i in 0..disks.len() {
+        for j in i + 1..disks.len() {
+            let (a, b) = (&disks[i], &disks[j]);
+            let t_star = a.t.max(b.t);
+            let v = a.velocity() - b.velocity();
+            let d = bx.separation(a.position_at(now), b.position_at(now)) - v * (now - t_star);
+            for kx in -1..=1 {
+                for ky in -1..=1 {
+                    let r = d + Vec2::new(kx as f64, ky as f64) * bx.l;
+                    if let Some(dt) = granlog::collision::time_to_contact(r, v, 1.0) {
+                        if t_star + dt < best.0 {
+                            best = (t_star + dt, i, j);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    best
+}
+
+/// The engine's cells, crossing margins and one-image predictions against brute force:
+/// before each of its collisions, the next collision of its current state over all pairs
+/// and images is the one it executes (same pair, same time to 1e-9). Brute force starts
+/// afresh from the engine's state every time, so chaos cannot make the two drift apart.
+/// Boxes of four cells per side (little or no margin) and many; dense, dilute, inelastic.
+#[test]
+fn every_collision_is_the_one_brute_force_finds_next() {
+    let cases = [
+        (8, 0.3, Law::Elastic),
+        (12, 0.1, Law::Elastic),
+        (
+            14,
+            0.15,
+            Law::Step {
+                eps_star: 0.5,
+                g_star: 0.5,
+            },
+        ),
+        (30, 0.05, Law::Elastic),
+        (60, 0.4, Law::Elastic),
+        (40, 0.01, Law::Elastic),
+        (
+            200,
+            0.1,
+            Law::Step {
+                eps_star: 0.6,
+                g_star: 0.1,
+            },
+        ),
+    ];
+    for (n, eta, law) in cases {
+        let config = small(n, eta, law, 1e9, 5);
+        let mut engine = engine_for(&config);
+        let bx = engine.periodic_box();
+        let nc = engine.derived(&config).cells_per_side;
+        let mut done = 0;
+        // Enough collisions in the smallest boxes to meet the rare pair that drifts apart
+        // in the crossing margins (without the margin's cap, 12 disks at 0.1 go wrong at
+        // the 15 278th collision).
+        let collisions = if n <= 14 {
+            20_000
+        } else {
+            400_000 / n as usize
+        };
+        while done < collisions {
+            let disks = engine.state().disk_states();
+            let expected = next_collision_brute_force(&disks, &bx, engine.now());
+            let ev = loop {
+                match engine.next_event() {
+                    Event::Collision(ev) => break ev,
+                    Event::Scheduled(_) => {}
+                    Event::Exhausted => panic!("n = {n}, eta = {eta}: out of events"),
+                }
+            };
+            let (t, i, j) = expected;
+            assert_eq!(
+                (ev.i as usize, ev.j as usize),
+                (i, j),
+                "n = {n}, eta = {eta}, {nc} cells per side, collision {done}: the engine \
+                 collided another pair at {} (brute force: {t})",
+                ev.t
+            );
+            assert!(
+                (ev.t - t).abs() <= 1e-9 * (1.0 + t),
+                "n = {n}, eta = {eta}, collision {done}: at {} (brute force: {t})",
+                ev.t
+            );
+            done += 1;
+        }
+    }
+}
