@@ -366,6 +366,18 @@ impl Engine {
         p * self.mass
     }
 
+    /// [`kinetic_energy`](Self::kinetic_energy) and [`momentum`](Self::momentum) in one
+    /// pass over the disks (the energy samples need both): the same sums, in the same
+    /// order, so the same bits.
+    pub fn kinetic_energy_and_momentum(&self) -> (f64, Vec2) {
+        let (mut s, mut p) = (0.0, Vec2::ZERO);
+        for d in &self.disks {
+            s += d.state.vx * d.state.vx + d.state.vy * d.state.vy;
+            p += d.state.velocity();
+        }
+        (0.5 * self.mass * s, p * self.mass)
+    }
+
     /// Derived parameters.
     pub fn derived(&self, config: &Config) -> Derived {
         Derived {

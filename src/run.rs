@@ -128,9 +128,8 @@ fn snapshot_mark(k: u64, every: f64, n: u64) -> u64 {
 }
 
 fn take_sample(engine: &Engine, n: u64, grid: &str) -> EnergySample {
-    let e = engine.kinetic_energy();
+    let (e, p) = engine.kinetic_energy_and_momentum();
     let c = engine.counters();
-    let p = engine.momentum();
     EnergySample {
         t: engine.now(),
         grid: grid.to_string(),
