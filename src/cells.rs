@@ -126,6 +126,14 @@ impl CellGrid {
         self.coords[i as usize]
     }
 
+    /// Asks the CPU to bring in the record of cell `index` (a hint).
+    #[inline]
+    pub fn prefetch_cell(&self, index: u32) {
+        if let Some(c) = self.cells.get(index as usize) {
+            crate::memory::prefetch(c);
+        }
+    }
+
     /// The cell disk `i` is in.
     #[inline]
     pub fn cell_of(&self, i: u32) -> u32 {

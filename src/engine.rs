@@ -17,9 +17,11 @@
 //! collision stores the partner's collision count at prediction time; if the partner has
 //! collided since, the event is stale and the disk is re-predicted (O(1) invalidation).
 //! The best collision is kept across cell crossings (the trajectories did not change), so
-//! a crossing only scans the three cells that became neighbours. The crossing itself is
-//! not stored: it is recomputed from the reference state and the cell coordinates when it
-//! is due. Two extra slots hold the next energy sample and the stop time.
+//! a crossing only scans the three cells that became neighbours. Of the crossing only its
+//! direction is stored (a byte per disk, outside the record); its time is recomputed from
+//! the reference state and the cell coordinates when it is due. The direction lets an
+//! event request the cells a crossing reads as soon as it knows its disk, from the cell
+//! coordinates alone, while the disk's record is still on its way. Two extra slots hold the next energy sample and the stop time.
 //!
 //! A disk is filed in the cell it crosses into only once it is [`crossing_margin`] past
 //! the edge, so one that a collision turns back does not cross straight back; the grid
@@ -103,6 +105,24 @@ pub fn crossing_margin(width: f64, sigma: f64, nc: u32) -> f64 {
     let room = MARGIN_SHARE * (width - sigma).max(0.0);
     let cap = (nc as f64 / MIN_CELLS_PER_SIDE as f64 - 1.0).max(0.0) * width;
     room.min(cap)
+}
+
+/// A crossing step (±1, 0) or (0, ±1) in two bits: bit 1 the axis (set: y), bit 0 the sign
+/// (set: −).
+#[inline]
+fn encode_step((dx, dy): (i32, i32)) -> u8 {
+    ((dy != 0) as u8) << 1 | (dx + dy < 0) as u8
+}
+
+/// The step [`encode_step`] wrote.
+#[inline]
+fn decode_step(code: u8) -> (i32, i32) {
+    let s = 1 - 2 * (code & 1) as i32;
+    if code & 2 == 0 {
+        (s, 0)
+    } else {
+        (0, s)
+    }
 }
 
 /// A disk's best predicted collision.
@@ -218,6 +238,9 @@ pub struct Engine {
     cells: CellGrid,
     // How far past its cell's edges a disk flies before it is filed in the next cell.
     margin: f64,
+    // Each disk's next crossing step, as `encode_step` writes it (kept by
+    // `schedule_disk`, read by `cross` and `prefetch_crossing`).
+    steps: Vec<u8>,
     // Tangent passes in force (almost always none).
     skips: Vec<Skip>,
     queue: EventQueue,
@@ -288,6 +311,7 @@ impl Engine {
             disks,
             margin: crossing_margin(cells.width, config.sigma, cells.nc),
             cells,
+            steps: crate::memory::filled(n, 0),
             skips: Vec::new(),
             queue: EventQueue::new(n + 2),
             counters: Counters {
@@ -429,8 +453,10 @@ impl Engine {
                 });
             }
             let i = slot;
-            // Whatever the event, it ends by rescheduling slot i.
+            // Whatever the event, it ends by rescheduling slot i; if it is a crossing, it
+            // reads the cells around the crossing.
             self.queue.prefetch(i);
+            self.prefetch_crossing(i);
             let next = self.disks[i].next;
             if next.t == t {
                 // The collision (it wins a tie with the crossing).
@@ -470,8 +496,8 @@ impl Engine {
     /// plan: the kept collision (if its partner has not collided since) against the disks
     /// of the three cells that just became neighbours.
     fn cross(&mut self, i: usize) {
-        let (t, (dx, dy)) = self.next_crossing(i);
-        debug_assert_eq!(t, self.now);
+        let (dx, dy) = decode_step(self.steps[i]);
+        debug_assert_eq!(self.next_crossing(i), (self.now, (dx, dy)));
         let (cx, cy) = self.cells.coords(i as u32);
         let (cx, cy) = (cx + dx, cy + dy);
         self.counters.crossings += 1;
@@ -492,9 +518,24 @@ impl Engine {
             g.index(cx + dx + k * ax, cy + dy + k * ay)
         });
         self.scan_cells(i, &cells, &mut next);
-        self.disks[i].next = next;
-        let (crossing_t, _) = self.next_crossing(i);
-        self.queue.set(i, next.t.min(crossing_t));
+        self.schedule_disk(i, next);
+    }
+
+    /// Requests the cell records that disk `i`'s next crossing, if its event is one, will
+    /// read: the cell it leaves, the one it enters, and the row beyond. They depend only
+    /// on its cell coordinates and stored step, not on its record, so their loads overlap
+    /// with the record's.
+    #[inline]
+    fn prefetch_crossing(&self, i: usize) {
+        let g = &self.cells;
+        let (cx, cy) = g.coords(i as u32);
+        let (dx, dy) = decode_step(self.steps[i]);
+        let (ax, ay) = (dy.abs(), dx.abs());
+        g.prefetch_cell(g.index(cx, cy));
+        for k in -1..=1 {
+            g.prefetch_cell(g.index(cx + 2 * dx + k * ax, cy + 2 * dy + k * ay));
+        }
+        g.prefetch_cell(g.index(cx + dx, cy + dy));
     }
 
     fn collide(&mut self, i: usize, j: usize) -> Option<CollisionEvent> {
@@ -564,7 +605,8 @@ impl Engine {
     #[inline]
     fn schedule_disk(&mut self, i: usize, next: Prediction) {
         self.disks[i].next = next;
-        let (crossing_t, _) = self.next_crossing(i);
+        let (crossing_t, step) = self.next_crossing(i);
+        self.steps[i] = encode_step(step);
         self.queue.set(i, next.t.min(crossing_t));
     }
 
