@@ -7,7 +7,8 @@
 //! holding their members' ids. So an event touches the disk's line, the lines of the
 //! cells it scans (three rows of three adjacent cells), one line per neighbour, and a
 //! queue path; the loads it can foresee (the queue lines of its final reschedule, the
-//! neighbours' records) are requested early so that they overlap. Disks are streamed
+//! neighbours' records, and the record and crossing cells of the disk whose event probably
+//! comes next, the queue's runner-up) are requested early so that they overlap. Disks are streamed
 //! lazily: nothing moves between events, positions are computed on demand with [`fly`].
 //! Cell crossings only change the cell a disk is filed in, never its reference state, so
 //! replay from the collision records alone is exact.
@@ -457,6 +458,12 @@ impl Engine {
             // reads the cells around the crossing.
             self.queue.prefetch(i);
             self.prefetch_crossing(i);
+            // The event after this one is most likely the runner-up's: its loads start now.
+            let r = self.queue.runner_up();
+            if r < self.n {
+                self.prefetch_crossing(r);
+                prefetch(&self.disks[r]);
+            }
             let next = self.disks[i].next;
             if next.t == t {
                 // The collision (it wins a tie with the crossing).

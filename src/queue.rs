@@ -158,6 +158,22 @@ impl EventQueue {
         (self.root.1 as usize, self.root.0)
     }
 
+    /// A guess at the slot of the event that comes after the earliest: the earliest of
+    /// the root's other subtrees (a hint for prefetching; right about two times in three).
+    #[inline]
+    pub fn runner_up(&self) -> usize {
+        let Some(top) = self.groups.last().and_then(|level| level.first()) else {
+            return self.root.1 as usize;
+        };
+        let mut best = (f64::INFINITY, self.root.1);
+        for k in 0..LANES {
+            if top.slot[k] != self.root.1 && top.t[k] < best.0 {
+                best = (top.t[k], top.slot[k]);
+            }
+        }
+        best.1 as usize
+    }
+
     /// Asks the CPU to bring in the lines a [`set`](Self::set) of `slot` will read first
     /// (its leaf line and the group above it): a hint, for when the set is known to come.
     #[inline]
@@ -351,6 +367,27 @@ mod tests {
                 }
                 assert_eq!(q.peek(), r.peek(), "slots {slots}, step {step}");
             }
+        }
+    }
+
+    /// The runner-up is the earliest slot outside the winner's subtree under the root.
+    #[test]
+    fn the_runner_up_is_the_earliest_of_the_other_root_subtrees() {
+        for slots in [9, 100, 1000, 5000] {
+            let mut rng = Rng::from_seed(slots as u64);
+            let mut q = EventQueue::new(slots);
+            let times: Vec<f64> = (0..slots).map(|_| rng.uniform()).collect();
+            for (s, &t) in times.iter().enumerate() {
+                q.set(s, t);
+            }
+            let span = LANES.pow(q.groups.len() as u32); // slots under one root lane
+            let (w, _) = q.peek();
+            let r = q.runner_up();
+            let best_other = (0..slots)
+                .filter(|&s| s / span != w / span)
+                .min_by(|&a, &b| times[a].total_cmp(&times[b]))
+                .unwrap();
+            assert_eq!(r, best_other, "slots {slots}");
         }
     }
 
