@@ -138,7 +138,8 @@ fn foreign_and_empty_files_are_refused() {
 #[test]
 fn snapshots_encoded_from_the_engine_equal_the_decoded_form() {
     use granlog::log::Snapshot;
-    let config = small(500, 0.2, Law::PAPER, 5.0, 31);
+    // More disks than one block of the direct encoder, and not a multiple of it.
+    let config = small(5000, 0.2, Law::PAPER, 5.0, 31);
     let sim = granlog::run::Simulation::new(&config).unwrap();
     let mut engine = sim.engine().clone();
     for _ in 0..3000 {

@@ -358,14 +358,28 @@ impl Snapshot {
         snapshot_header(out, n, s.collisions, s.now, index);
         let bx = crate::geometry::PeriodicBox { l: s.l };
         let at = |k: usize| s.disk(k).position_at(s.now);
-        put_planes(out, n, |k| bx.wrap(at(k).x).to_le_bytes());
-        put_planes(out, n, |k| bx.wrap(at(k).y).to_le_bytes());
-        put_planes(out, n, |k| s.disk(k).vx.to_le_bytes());
-        put_planes(out, n, |k| s.disk(k).vy.to_le_bytes());
-        put_planes(out, n, |k| s.disk(k).x.to_le_bytes());
-        put_planes(out, n, |k| s.disk(k).y.to_le_bytes());
-        put_planes(out, n, |k| s.disk(k).t.to_le_bytes());
-        put_planes(out, n, |k| s.disk(k).count.to_le_bytes());
+        let start = out.len();
+        out.resize(start + 60 * n, 0);
+        let (x, rest) = out[start..].split_at_mut(8 * n);
+        let (y, rest) = rest.split_at_mut(8 * n);
+        let (vx, rest) = rest.split_at_mut(8 * n);
+        let (vy, rest) = rest.split_at_mut(8 * n);
+        let (x_ref, rest) = rest.split_at_mut(8 * n);
+        let (y_ref, rest) = rest.split_at_mut(8 * n);
+        let (t_ref, count) = rest.split_at_mut(8 * n);
+        // Block by block, all columns of a block at a time: the records are read from
+        // memory once (then from cache), not once per column.
+        for first in (0..n).step_by(SNAPSHOT_BLOCK) {
+            let block = first..(first + SNAPSHOT_BLOCK).min(n);
+            shuffle_into(x, n, block.clone(), |k| bx.wrap(at(k).x).to_le_bytes());
+            shuffle_into(y, n, block.clone(), |k| bx.wrap(at(k).y).to_le_bytes());
+            shuffle_into(vx, n, block.clone(), |k| s.disk(k).vx.to_le_bytes());
+            shuffle_into(vy, n, block.clone(), |k| s.disk(k).vy.to_le_bytes());
+            shuffle_into(x_ref, n, block.clone(), |k| s.disk(k).x.to_le_bytes());
+            shuffle_into(y_ref, n, block.clone(), |k| s.disk(k).y.to_le_bytes());
+            shuffle_into(t_ref, n, block.clone(), |k| s.disk(k).t.to_le_bytes());
+            shuffle_into(count, n, block, |k| s.disk(k).count.to_le_bytes());
+        }
     }
 
     /// Encodes into `out` (cleared first), per `schemas/granlog.Snapshot.v2.json`: every
@@ -458,8 +472,23 @@ fn snapshot_header(out: &mut Vec<u8>, n: usize, collisions: u64, time: f64, inde
 fn put_planes<const W: usize>(out: &mut Vec<u8>, n: usize, value: impl Fn(usize) -> [u8; W]) {
     let start = out.len();
     out.resize(start + W * n, 0);
-    let planes = &mut out[start..];
-    for k in 0..n {
+    shuffle_into(&mut out[start..], n, 0..n, value);
+}
+
+/// Disks per block of [`Snapshot::encode_state`]: 2048 records are 128 kB, which stay in
+/// cache while the eight columns are filled from them.
+const SNAPSHOT_BLOCK: usize = 2048;
+
+/// Writes values `range` of a byte-shuffled column of `n` values of `W` bytes each
+/// (`planes`, exactly `W · n` bytes): byte p of value k goes to `planes[p · n + k]`.
+fn shuffle_into<const W: usize>(
+    planes: &mut [u8],
+    n: usize,
+    range: std::ops::Range<usize>,
+    value: impl Fn(usize) -> [u8; W],
+) {
+    debug_assert_eq!(planes.len(), W * n);
+    for k in range {
         for (p, b) in value(k).into_iter().enumerate() {
             planes[p * n + k] = b;
         }
