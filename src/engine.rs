@@ -60,6 +60,12 @@ pub fn cell_target(eta: f64, sigma: f64) -> f64 {
     CELL_TARGET * sigma * (CELL_TARGET_ETA / eta.max(CELL_TARGET_ETA)).sqrt()
 }
 
+/// Smallest system whose events also request the lines of the event that probably comes
+/// next (the queue's runner-up). Below, the state stays in cache and the requests are
+/// pure cost. Measured (interleaved, M collisions/s, without → with): N = 10⁴
+/// 1.15 → 1.08, N = 10⁵ 0.80 → 0.80, N = 10⁶ 0.342 → 0.383, N = 3·10⁶ 0.290 → 0.309.
+pub const LOOK_AHEAD_MIN_DISKS: usize = 200_000;
+
 /// Fewest cells per side the engine works with. Two disks in neighbouring cells are then
 /// less than half a box apart along each axis (with the crossing margin, see
 /// [`crossing_margin`]), so the periodic image in which they can meet is the nearest one,
@@ -239,6 +245,8 @@ pub struct Engine {
     cells: CellGrid,
     // How far past its cell's edges a disk flies before it is filed in the next cell.
     margin: f64,
+    // Whether events request the queue runner-up's lines (large systems only).
+    look_ahead: bool,
     // Each disk's next crossing step, as `encode_step` writes it (kept by
     // `schedule_disk`, read by `cross` and `prefetch_crossing`).
     steps: Vec<u8>,
@@ -313,6 +321,7 @@ impl Engine {
             margin: crossing_margin(cells.width, config.sigma, cells.nc),
             cells,
             steps: crate::memory::filled(n, 0),
+            look_ahead: n >= LOOK_AHEAD_MIN_DISKS,
             skips: Vec::new(),
             queue: EventQueue::new(n + 2),
             counters: Counters {
@@ -458,11 +467,14 @@ impl Engine {
             // reads the cells around the crossing.
             self.queue.prefetch(i);
             self.prefetch_crossing(i);
-            // The event after this one is most likely the runner-up's: its loads start now.
-            let r = self.queue.runner_up();
-            if r < self.n {
-                self.prefetch_crossing(r);
-                prefetch(&self.disks[r]);
+            if self.look_ahead {
+                // The event after this one is most likely the runner-up's: its loads
+                // start now.
+                let r = self.queue.runner_up();
+                if r < self.n {
+                    self.prefetch_crossing(r);
+                    prefetch(&self.disks[r]);
+                }
             }
             let next = self.disks[i].next;
             if next.t == t {
