@@ -55,7 +55,11 @@ const CELL_TARGET_ETA: f64 = 0.1;
 /// than the pairs and crowded cells saved. (The grid never goes below σ.) Measured at
 /// N = 10⁵ with the crossing margin (M collisions/s): η = 0.1, 2σ / 2.5σ / 3σ: 0.70 /
 /// 0.74 / 0.72 (N = 10⁶: 0.31 / 0.33 / 0.32); η = 0.3, 1.41σ / 1.77σ / 2.12σ: 1.08 / 0.99 /
-/// 0.85.
+/// 0.85. Below η = 0.1 wider cells (the same n w² at every density) would suit a
+/// homogeneous gas — N = 2·10⁴, η = 0.01: 0.25 → 0.63, 27.7 → 8.3 events per collision —
+/// but not a clustering one, whose clusters then crowd the cells: η = 0.02, ε = 0.6 (TC
+/// model), 400 collisions per particle, 2.5σ / 3.5σ / 4.5σ / 5.6σ: 0.40 / 0.34 / 0.26 /
+/// 0.16. So they stay 2.5σ; a grid that follows the state would have both.
 pub fn cell_target(eta: f64, sigma: f64) -> f64 {
     CELL_TARGET * sigma * (CELL_TARGET_ETA / eta.max(CELL_TARGET_ETA)).sqrt()
 }
