@@ -164,8 +164,9 @@ impl DiskState {
 /// The image is taken at `now`, not at t*: a pair whose reference times lie far back
 /// (a dilute gas, long free flights) may have drifted by more than half a box since t*,
 /// and the image nearest then is not the one in which they meet. For two disks in
-/// neighbouring cells of a grid of at least four cells per side, which is when the
-/// engine predicts a pair, the nearest image at `now` is the same whenever `now` is taken,
+/// neighbouring cells of a grid of at least four cells per side (the engine's crossing
+/// margin is capped to keep them within half a box), which is when the engine predicts
+/// a pair, the nearest image at `now` is the same whenever `now` is taken,
 /// so the result is a function of the two reference states alone, symmetric in `a` and
 /// `b` to the bit: the time the engine schedules for a collision does not depend on when
 /// it made the prediction. That makes the collision stream a function of the state alone

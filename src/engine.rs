@@ -7,9 +7,10 @@
 //! holding their members' ids. So an event touches the disk's line, the lines of the
 //! cells it scans (three rows of three adjacent cells), one line per neighbour, and a
 //! queue path; the loads it can foresee (the queue lines of its final reschedule, the
-//! neighbours' records, and the record and crossing cells of the disk whose event probably
-//! comes next, the queue's runner-up) are requested early so that they overlap. Disks are streamed
-//! lazily: nothing moves between events, positions are computed on demand with [`fly`].
+//! neighbours' records, and the record and crossing cells of the disk whose event
+//! probably comes next, the queue's runner-up) are requested early so that they overlap.
+//! Disks are streamed lazily: nothing moves between events, positions are computed on
+//! demand with [`fly`].
 //! Cell crossings only change the cell a disk is filed in, never its reference state, so
 //! replay from the collision records alone is exact.
 //!
@@ -22,7 +23,8 @@
 //! direction is stored (a byte per disk, outside the record); its time is recomputed from
 //! the reference state and the cell coordinates when it is due. The direction lets an
 //! event request the cells a crossing reads as soon as it knows its disk, from the cell
-//! coordinates alone, while the disk's record is still on its way. Two extra slots hold the next energy sample and the stop time.
+//! coordinates alone, while the disk's record is still on its way. Two extra slots hold
+//! the next energy sample and the stop time.
 //!
 //! A disk is filed in the cell it crosses into only once it is [`crossing_margin`] past
 //! the edge, so one that a collision turns back does not cross straight back; the grid
@@ -662,9 +664,10 @@ impl Engine {
     }
 
     /// Disk `i`'s next cell crossing: its time (never before now) and the step (dx, dy)
-    /// to the cell it enters, from its reference frame, where the cell boundaries lie at
-    /// k·w. Written as selections: a velocity's sign is data a branch predictor cannot
-    /// guess.
+    /// to the cell it is filed in next, from its reference frame, where cell (cx, cy)
+    /// spans [cx·w − m, (cx + 1)·w + m] along x (m the [`crossing_margin`]), and alike
+    /// along y. Written as selections: a velocity's sign is data a branch predictor
+    /// cannot guess.
     #[inline]
     fn next_crossing(&self, i: usize) -> (f64, (i32, i32)) {
         let d = &self.disks[i].state;
