@@ -159,8 +159,8 @@ impl EventQueue {
     }
 
     /// A guess at the slot of the event that comes after the earliest: the earliest of
-    /// the root's other subtrees (a hint for prefetching: the event after next is often
-    /// in the earliest's own subtree, or is the earliest's rescheduled one).
+    /// the root's other subtrees (a hint for prefetching: the next event may also lie in
+    /// the earliest's own subtree, or be the earliest's own, rescheduled).
     #[inline]
     pub fn runner_up(&self) -> usize {
         let Some(top) = self.groups.last().and_then(|level| level.first()) else {

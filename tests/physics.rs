@@ -439,28 +439,15 @@ fn next_collision_brute_force(
 /// Boxes of four cells per side (little or no margin) and many; dense, dilute, inelastic.
 #[test]
 fn every_collision_is_the_one_brute_force_finds_next() {
+    let step = |eps_star, g_star| Law::Step { eps_star, g_star };
     let cases = [
         (8, 0.3, Law::Elastic),
         (12, 0.1, Law::Elastic),
-        (
-            14,
-            0.15,
-            Law::Step {
-                eps_star: 0.5,
-                g_star: 0.5,
-            },
-        ),
+        (14, 0.15, step(0.5, 0.5)),
         (30, 0.05, Law::Elastic),
         (60, 0.4, Law::Elastic),
         (40, 0.01, Law::Elastic),
-        (
-            200,
-            0.1,
-            Law::Step {
-                eps_star: 0.6,
-                g_star: 0.1,
-            },
-        ),
+        (200, 0.1, Law::PAPER),
     ];
     for (n, eta, law) in cases {
         let config = small(n, eta, law, 1e9, 5);
