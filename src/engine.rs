@@ -56,7 +56,7 @@ const CELL_TARGET_ETA: f64 = 0.1;
 /// keeps itself). A denser gas has a shorter free path, so the extra crossings cost less
 /// than the pairs and crowded cells saved. (The grid never goes below σ.) Measured at
 /// N = 10⁵ with the crossing margin (M collisions/s): η = 0.1, 2σ / 2.5σ / 3σ: 0.70 /
-/// 0.74 / 0.72 (N = 10⁶: 0.31 / 0.33 / 0.32); η = 0.3, 1.41σ / 1.77σ / 2.12σ: 1.08 / 0.99 /
+/// 0.74 / 0.73 (N = 10⁶: 0.31 / 0.33 / 0.32); η = 0.3, 1.41σ / 1.77σ / 2.12σ: 1.08 / 0.99 /
 /// 0.85. Below η = 0.1 wider cells (the same n w² at every density) would suit a
 /// homogeneous gas — N = 2·10⁴, η = 0.01: 0.25 → 0.63, 27.7 → 8.3 events per collision —
 /// but not a clustering one, whose clusters then crowd the cells: η = 0.02, ε = 0.6 (TC
@@ -69,7 +69,7 @@ pub fn cell_target(eta: f64, sigma: f64) -> f64 {
 /// Smallest system whose events also request the lines of the event that probably comes
 /// next (the queue's runner-up). Below, the state stays in cache and the requests are
 /// pure cost. Measured (interleaved, M collisions/s, without → with): N = 10⁴
-/// 1.15 → 1.08, N = 10⁵ 0.80 → 0.80, N = 10⁶ 0.342 → 0.383, N = 3·10⁶ 0.290 → 0.309.
+/// 1.15 → 1.08, N = 10⁵ 0.89 → 0.89, N = 10⁶ 0.342 → 0.383, N = 3·10⁶ 0.290 → 0.309.
 pub const LOOK_AHEAD_MIN_DISKS: usize = 200_000;
 
 /// Fewest cells per side the engine works with. Two disks in neighbouring cells are then
@@ -389,26 +389,16 @@ impl Engine {
 
     /// Kinetic energy Σ ½ m v², summed afresh.
     pub fn kinetic_energy(&self) -> f64 {
-        let s: f64 = self
-            .disks
-            .iter()
-            .map(|d| d.state.vx * d.state.vx + d.state.vy * d.state.vy)
-            .sum();
-        0.5 * self.mass * s
+        self.kinetic_energy_and_momentum().0
     }
 
     /// Total momentum Σ m v.
     pub fn momentum(&self) -> Vec2 {
-        let p = self
-            .disks
-            .iter()
-            .fold(Vec2::ZERO, |p, d| p + d.state.velocity());
-        p * self.mass
+        self.kinetic_energy_and_momentum().1
     }
 
     /// [`kinetic_energy`](Self::kinetic_energy) and [`momentum`](Self::momentum) in one
-    /// pass over the disks (the energy samples need both): the same sums, in the same
-    /// order, so the same bits.
+    /// pass over the disks (the energy samples need both).
     pub fn kinetic_energy_and_momentum(&self) -> (f64, Vec2) {
         let (mut s, mut p) = (0.0, Vec2::ZERO);
         for d in &self.disks {

@@ -54,11 +54,6 @@ fn elastic_conserves_energy_and_momentum_and_never_overlaps() {
         }
     }
     assert!(checks >= 10);
-    // The energy samples' one-pass sums are the two separate sums, to the bit.
-    assert_eq!(
-        engine.kinetic_energy_and_momentum(),
-        (engine.kinetic_energy(), engine.momentum())
-    );
     let e1 = engine.kinetic_energy();
     assert!(
         ((e1 - e0) / e0).abs() < 1e-12,
