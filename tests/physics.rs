@@ -403,6 +403,7 @@ fn touching_and_round_off_overlapping_pairs_at_the_start() {
 fn next_collision_brute_force(
     disks: &[granlog::collision::DiskState],
     bx: &granlog::geometry::PeriodicBox,
+    sigma: f64,
     now: f64,
 ) -> (f64, usize, usize) {
     let mut best = (f64::INFINITY, 0, 0);
@@ -415,7 +416,7 @@ fn next_collision_brute_force(
             for kx in -1..=1 {
                 for ky in -1..=1 {
                     let r = d + Vec2::new(kx as f64, ky as f64) * bx.l;
-                    if let Some(dt) = granlog::collision::time_to_contact(r, v, 1.0) {
+                    if let Some(dt) = granlog::collision::time_to_contact(r, v, sigma * sigma) {
                         if t_star + dt < best.0 {
                             best = (t_star + dt, i, j);
                         }
@@ -460,7 +461,7 @@ fn every_collision_is_the_one_brute_force_finds_next() {
         };
         while done < collisions {
             let disks = engine.state().disk_states();
-            let expected = next_collision_brute_force(&disks, &bx, engine.now());
+            let expected = next_collision_brute_force(&disks, &bx, config.sigma, engine.now());
             let ev = loop {
                 match engine.next_event() {
                     Event::Collision(ev) => break ev,
