@@ -202,6 +202,103 @@ pub fn pair_contact_time(
     t_star + contact_delay(r, v, sigma2)
 }
 
+/// [`pair_contact_time`] of disk `a` with two disks at once, `b[0]` and `b[1]`: the same
+/// operations in the same order, on the two lanes of an SSE2 register (IEEE-754 sums,
+/// products, quotients and square roots are exact to the bit whatever the unit that
+/// computes them), so each lane's value is [`pair_contact_time`]'s to the bit. Pairs that
+/// are nearer another periodic image than the first (`|r| ≥ L/2` along an axis, rare
+/// between neighbours) go through the scalar function. A disk paired with itself gets +∞.
+#[inline]
+pub fn pair_contact_times2(
+    a: &DiskState,
+    b: [&DiskState; 2],
+    bx: &PeriodicBox,
+    sigma2: f64,
+    now: f64,
+) -> [f64; 2] {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if let Some(t) = lanes::contact_times2(a, b, bx.l, sigma2, now) {
+            return t;
+        }
+    }
+    [
+        pair_contact_time(a, b[0], bx, sigma2, now),
+        pair_contact_time(a, b[1], bx, sigma2, now),
+    ]
+}
+
+#[cfg(target_arch = "x86_64")]
+mod lanes {
+    //! The two-lane arithmetic of [`super::pair_contact_times2`], lane k for `b[k]`.
+    use super::DiskState;
+    use std::arch::x86_64::*;
+
+    /// `None` when a pair needs another periodic image (the scalar path then runs).
+    #[inline(always)]
+    pub(super) fn contact_times2(
+        a: &DiskState,
+        b: [&DiskState; 2],
+        l: f64,
+        sigma2: f64,
+        now: f64,
+    ) -> Option<[f64; 2]> {
+        // SAFETY: SSE2 is part of x86_64; these are register operations only.
+        unsafe {
+            let pair = |f: fn(&DiskState) -> f64| _mm_set_pd(f(b[1]), f(b[0]));
+            let (at, bt) = (_mm_set1_pd(a.t), pair(|d| d.t));
+            // t* = max(t_a, t_b), as `if b.t > a.t { b.t } else { a.t }`.
+            let ts = _mm_max_pd(bt, at);
+            let (dta, dtb) = (_mm_sub_pd(ts, at), _mm_sub_pd(ts, bt));
+            let (avx, avy) = (_mm_set1_pd(a.vx), _mm_set1_pd(a.vy));
+            let (bvx, bvy) = (pair(|d| d.vx), pair(|d| d.vy));
+            // Positions at t* (x + v·(t* − t)), their difference, relative velocity.
+            let fly = |x: __m128d, v: __m128d, dt: __m128d| _mm_add_pd(x, _mm_mul_pd(v, dt));
+            let dx = _mm_sub_pd(
+                fly(_mm_set1_pd(a.x), avx, dta),
+                fly(pair(|d| d.x), bvx, dtb),
+            );
+            let dy = _mm_sub_pd(
+                fly(_mm_set1_pd(a.y), avy, dta),
+                fly(pair(|d| d.y), bvy, dtb),
+            );
+            let (vx, vy) = (_mm_sub_pd(avx, bvx), _mm_sub_pd(avy, bvy));
+            // The separation now: the first image must be the nearest (|·| < L/2).
+            let w = _mm_sub_pd(_mm_set1_pd(now), ts);
+            let (nx, ny) = (fly(dx, vx, w), fly(dy, vy, w));
+            let sign = _mm_set1_pd(-0.0);
+            let half = _mm_set1_pd(0.5 * l);
+            let far = _mm_or_pd(
+                _mm_cmpnlt_pd(_mm_andnot_pd(sign, nx), half),
+                _mm_cmpnlt_pd(_mm_andnot_pd(sign, ny), half),
+            );
+            if _mm_movemask_pd(far) != 0 {
+                return None;
+            }
+            // contact_delay, lane by lane.
+            let dot = |ax: __m128d, ay: __m128d, bx: __m128d, by: __m128d| {
+                _mm_add_pd(_mm_mul_pd(ax, bx), _mm_mul_pd(ay, by))
+            };
+            let bb = dot(dx, dy, vx, vy);
+            let c = _mm_sub_pd(dot(dx, dy, dx, dy), _mm_set1_pd(sigma2));
+            let disc = _mm_sub_pd(_mm_mul_pd(bb, bb), _mm_mul_pd(dot(vx, vy, vx, vy), c));
+            let root = _mm_div_pd(c, _mm_add_pd(_mm_xor_pd(bb, sign), _mm_sqrt_pd(disc)));
+            let zero = _mm_setzero_pd();
+            let overlapping = _mm_cmple_pd(c, zero);
+            let hit = _mm_and_pd(
+                _mm_cmplt_pd(bb, zero),
+                _mm_or_pd(overlapping, _mm_cmpge_pd(disc, zero)),
+            );
+            let dt = _mm_andnot_pd(overlapping, root);
+            let inf = _mm_set1_pd(f64::INFINITY);
+            let delay = _mm_or_pd(_mm_and_pd(hit, dt), _mm_andnot_pd(hit, inf));
+            let mut out = [0.0; 2];
+            _mm_storeu_pd(out.as_mut_ptr(), _mm_add_pd(ts, delay));
+            Some(out)
+        }
+    }
+}
+
 /// Collides disks `a` and `b` at time `t`: streams both to `t`, applies the restitution
 /// rule (and the TC model, if the law has one) and updates both reference states
 /// (position wrapped into the box, `t`, velocity, count). Returns the impact, or `None`
@@ -455,6 +552,53 @@ mod tests {
             }
         }
         assert!(hits > 100);
+    }
+
+    /// The two-lane path gives each pair the scalar function's value to the bit: random
+    /// pairs (hits, misses, receding), overlaps by round-off, a disk with itself, equal
+    /// reference times, pairs across the boundary and pairs in a far image.
+    #[test]
+    fn two_lane_contact_times_equal_the_scalar_ones_to_the_bit() {
+        let mut rng = Rng::from_seed(12);
+        let bx = PeriodicBox { l: 12.0 };
+        let d = |rng: &mut Rng, t: f64| DiskState {
+            x: rng.uniform() * 12.0,
+            y: rng.uniform() * 12.0,
+            vx: rng.uniform() * 2.0 - 1.0,
+            vy: rng.uniform() * 2.0 - 1.0,
+            t,
+            count: 3,
+        };
+        let mut cases = Vec::new();
+        for k in 0..20_000 {
+            let ta = rng.uniform();
+            let a = d(&mut rng, ta);
+            let t = if k % 5 == 0 { a.t } else { rng.uniform() };
+            let mut b = d(&mut rng, t);
+            if k % 7 == 0 {
+                // Touching, up to round-off, or overlapping a little.
+                let e = Vec2::new(rng.uniform() - 0.5, rng.uniform() - 0.5).normalize();
+                let p = a.position_at(b.t) + e * (1.0 - 1e-3 * rng.uniform());
+                (b.x, b.y) = (bx.wrap(p.x), bx.wrap(p.y));
+            }
+            cases.push((a, b));
+        }
+        let a = cases[0].0;
+        cases.push((a, a));
+        let mut hits = 0;
+        for pair in cases.chunks_exact(2) {
+            let (a, b0, b1) = (pair[0].0, pair[0].1, pair[1].1);
+            let now = a.t.max(b0.t).max(b1.t) + 0.5;
+            let lanes = pair_contact_times2(&a, [&b0, &b1], &bx, 1.0, now);
+            for (b, t) in [(b0, lanes[0]), (b1, lanes[1])] {
+                let scalar = pair_contact_time(&a, &b, &bx, 1.0, now);
+                assert_eq!(t.to_bits(), scalar.to_bits(), "{a:?} {b:?}");
+                hits += (t != f64::INFINITY) as usize;
+            }
+        }
+        assert!(hits > 1000, "{hits}");
+        let self_pair = pair_contact_times2(&a, [&a, &a], &bx, 1.0, a.t + 0.5);
+        assert_eq!(self_pair, [f64::INFINITY; 2]);
     }
 
     /// A long flight: at t* = 0 the nearest image of the pair is the one across the

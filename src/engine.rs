@@ -34,7 +34,7 @@
 //! [`fly`]: crate::geometry::fly
 
 use crate::cells::CellGrid;
-use crate::collision::{collide, energy_loss, pair_contact_time, DiskState};
+use crate::collision::{collide, energy_loss, pair_contact_time, pair_contact_times2, DiskState};
 use crate::config::Config;
 use crate::geometry::{PeriodicBox, Vec2};
 use crate::init::InitialState;
@@ -722,30 +722,51 @@ impl Engine {
         }
     }
 
-    /// Improves `next` with disk `i`'s collisions with the disks `others`. The result does
-    /// not depend on their order: equal times go to the lower partner id.
+    /// Improves `next` with disk `i`'s collisions with the disks `others` (disk `i` itself
+    /// among them is never a partner: its time is +∞). The result does not depend on
+    /// their order: equal times go to the lower partner id. Pairs are computed two at a
+    /// time ([`pair_contact_times2`]).
     #[inline]
     fn improve(&self, i: usize, others: &[u32], next: &mut Prediction) {
         let now = self.now;
         let di = &self.disks[i].state;
         let (bx, sigma2) = (self.bx, self.sigma2);
-        for &j in others {
-            if j as usize == i {
-                continue;
-            }
-            let dj = &self.disks[j as usize].state;
-            let t = pair_contact_time(di, dj, &bx, sigma2, now);
-            // Never in the past (a safety net for round-off: the pair would have been
-            // found touching earlier). +∞ (never) loses every comparison below.
-            let t = if t < now { now } else { t };
-            let tie = t == next.t && t != f64::INFINITY && j < next.partner;
-            if (t < next.t || tie) && !self.skipped(i, j) {
-                *next = Prediction {
-                    t,
-                    partner: j,
-                    partner_count: dj.count,
-                };
-            }
+        let mut pairs = others.chunks_exact(2);
+        for js in &mut pairs {
+            let (j0, j1) = (js[0], js[1]);
+            let t = pair_contact_times2(
+                di,
+                [
+                    &self.disks[j0 as usize].state,
+                    &self.disks[j1 as usize].state,
+                ],
+                &bx,
+                sigma2,
+                now,
+            );
+            self.consider(i, j0, t[0], next);
+            self.consider(i, j1, t[1], next);
+        }
+        for &j in pairs.remainder() {
+            let t = pair_contact_time(di, &self.disks[j as usize].state, &bx, sigma2, now);
+            self.consider(i, j, t, next);
+        }
+    }
+
+    /// Keeps the pair (i, j), due at `t`, in `next` if it is earlier (or as early and
+    /// `j` the lower id) and not a tangent pass in force.
+    #[inline(always)]
+    fn consider(&self, i: usize, j: u32, t: f64, next: &mut Prediction) {
+        // Never in the past (a safety net for round-off: the pair would have been found
+        // touching earlier). +∞ (never) loses every comparison below.
+        let t = if t < self.now { self.now } else { t };
+        let tie = t == next.t && t != f64::INFINITY && j < next.partner;
+        if (t < next.t || tie) && !self.skipped(i, j) {
+            *next = Prediction {
+                t,
+                partner: j,
+                partner_count: self.disks[j as usize].state.count,
+            };
         }
     }
 
