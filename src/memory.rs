@@ -45,23 +45,96 @@ pub fn collected<T>(n: usize, items: impl IntoIterator<Item = T>) -> Vec<T> {
 /// Marks the allocation behind `v`'s capacity for huge pages (before it is touched).
 fn advise_huge<T>(v: &Vec<T>) {
     let bytes = v.capacity() * std::mem::size_of::<T>();
-    if bytes < HUGE_PAGE {
-        return;
+    if bytes >= HUGE_PAGE {
+        advise_range(v.as_ptr() as usize, bytes);
     }
+}
+
+/// Marks the whole 2 MiB pages inside `bytes` bytes from `start` for huge pages.
+fn advise_range(start: usize, bytes: usize) {
     #[cfg(target_os = "linux")]
     {
-        // The whole 2 MiB pages inside the allocation.
-        let start = v.as_ptr() as usize;
         let first = start.next_multiple_of(HUGE_PAGE);
         let end = (start + bytes) / HUGE_PAGE * HUGE_PAGE;
         if end > first {
-            // SAFETY: the range lies inside an allocation this vector owns; MADV_HUGEPAGE
+            // SAFETY: the range lies inside an allocation the caller owns; MADV_HUGEPAGE
             // only changes how the kernel backs it, never its contents or validity.
             // Failure (an old kernel, THP disabled) leaves ordinary pages: ignored.
             unsafe {
                 libc::madvise(first as *mut libc::c_void, end - first, libc::MADV_HUGEPAGE);
             }
         }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = (start, bytes);
+}
+
+/// The global allocator the `granlog` binary uses: the system's, except that blocks of
+/// [`HUGE_PAGE`] or more start on a 2 MiB boundary and are marked `MADV_HUGEPAGE`
+/// (Linux), so that every byte of the engine's big arrays can be backed by huge pages —
+/// with the system's own alignment a 6 MB array holds only two whole 2 MiB pages, and
+/// its first and last megabytes stay on 4 KiB pages.
+pub struct HugePageAlloc;
+
+impl HugePageAlloc {
+    /// The layout a request is served with: large ones aligned to a huge page.
+    #[inline]
+    fn served(layout: std::alloc::Layout) -> std::alloc::Layout {
+        if layout.size() >= HUGE_PAGE && layout.align() < HUGE_PAGE {
+            // Cannot fail: the size is unchanged and the alignment a power of two.
+            std::alloc::Layout::from_size_align(layout.size(), HUGE_PAGE).unwrap_or(layout)
+        } else {
+            layout
+        }
+    }
+}
+
+// SAFETY: every block is served by `System` with `served(layout)`, a function of the
+// caller's layout alone, and returned to it with the same; `served` only raises the
+// alignment, which `System` honours, so the block fits the caller's layout.
+unsafe impl std::alloc::GlobalAlloc for HugePageAlloc {
+    #[inline]
+    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
+        let served = Self::served(layout);
+        let p = unsafe { std::alloc::System.alloc(served) };
+        if served.align() == HUGE_PAGE && !p.is_null() {
+            advise_range(p as usize, served.size());
+        }
+        p
+    }
+
+    #[inline]
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
+        unsafe { std::alloc::System.dealloc(ptr, Self::served(layout)) }
+    }
+
+    #[inline]
+    unsafe fn alloc_zeroed(&self, layout: std::alloc::Layout) -> *mut u8 {
+        let served = Self::served(layout);
+        let p = unsafe { std::alloc::System.alloc_zeroed(served) };
+        if served.align() == HUGE_PAGE && !p.is_null() {
+            advise_range(p as usize, served.size());
+        }
+        p
+    }
+
+    #[inline]
+    unsafe fn realloc(&self, ptr: *mut u8, layout: std::alloc::Layout, new_size: usize) -> *mut u8 {
+        // SAFETY (all arms): the caller's contract for `realloc`, passed on.
+        let new_layout =
+            unsafe { std::alloc::Layout::from_size_align_unchecked(new_size, layout.align()) };
+        if Self::served(layout) == layout && Self::served(new_layout) == new_layout {
+            return unsafe { std::alloc::System.realloc(ptr, layout, new_size) };
+        }
+        // One side is (or becomes) a huge block: move it.
+        let new = unsafe { self.alloc(new_layout) };
+        if !new.is_null() {
+            unsafe {
+                std::ptr::copy_nonoverlapping(ptr, new, layout.size().min(new_size));
+                self.dealloc(ptr, layout);
+            }
+        }
+        new
     }
 }
 

@@ -60,6 +60,10 @@ pub enum Outcome {
     Failed,
 }
 
+/// Large blocks aligned to huge pages (see [`granlog::memory::HugePageAlloc`]).
+#[global_allocator]
+static ALLOC: granlog::memory::HugePageAlloc = granlog::memory::HugePageAlloc;
+
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
