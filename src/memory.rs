@@ -6,8 +6,10 @@
 //! TLB (N = 3·10⁶ disks is some 300 MB); with 2 MiB pages the translations fit. On Linux
 //! the arrays are allocated first and marked `MADV_HUGEPAGE` before they are written, so
 //! that the kernel backs them with huge pages when it can (it works with
-//! `transparent_hugepage` set to `madvise` or `always`). Elsewhere, or when the kernel
-//! declines, they are ordinary vectors: only speed depends on it, never a result.
+//! `transparent_hugepage` set to `madvise` or `always`). Only whole 2 MiB pages inside an
+//! allocation can be huge, so the `granlog` binary also installs [`HugePageAlloc`], which
+//! starts every large block on a 2 MiB boundary. Elsewhere, or when the kernel declines,
+//! they are ordinary vectors: only speed depends on it, never a result.
 
 /// Asks the CPU to bring `x`'s cache line in (a hint; no effect on results).
 #[inline(always)]
@@ -148,5 +150,39 @@ mod tests {
         let w = super::collected(1 << 20, (0..1u32 << 20).map(|i| i * 2));
         assert_eq!(w[12345], 24690);
         assert_eq!(super::filled(0, 1.0f64), Vec::<f64>::new());
+    }
+
+    /// Large blocks start on a huge page; small ones are the system's; growing a block
+    /// across the threshold and shrinking it back keeps its contents.
+    #[test]
+    fn the_allocator_aligns_large_blocks_and_keeps_contents_across_reallocation() {
+        use super::{HugePageAlloc, HUGE_PAGE};
+        use std::alloc::{GlobalAlloc, Layout};
+        let a = HugePageAlloc;
+        let small = Layout::from_size_align(1000, 8).unwrap();
+        // SAFETY: every block is used within its layout and freed with it.
+        unsafe {
+            let p = a.alloc(small);
+            assert!(!p.is_null());
+            for k in 0..1000 {
+                *p.add(k) = (k % 251) as u8;
+            }
+            let q = a.realloc(p, small, 3 << 20);
+            assert_eq!(q as usize % HUGE_PAGE, 0);
+            assert!((0..1000).all(|k| *q.add(k) == (k % 251) as u8));
+            *q.add((3 << 20) - 1) = 7;
+            let big = Layout::from_size_align(3 << 20, 8).unwrap();
+            let r = a.realloc(q, big, 4 << 20);
+            assert_eq!(r as usize % HUGE_PAGE, 0);
+            assert_eq!(*r.add((3 << 20) - 1), 7);
+            let bigger = Layout::from_size_align(4 << 20, 8).unwrap();
+            let s = a.realloc(r, bigger, 500);
+            assert!((0..500).all(|k| *s.add(k) == (k % 251) as u8));
+            a.dealloc(s, Layout::from_size_align(500, 8).unwrap());
+            let z = a.alloc_zeroed(big);
+            assert_eq!(z as usize % HUGE_PAGE, 0);
+            assert!((0..3 << 20).step_by(4099).all(|k| *z.add(k) == 0));
+            a.dealloc(z, big);
+        }
     }
 }
