@@ -71,6 +71,26 @@ fn bad_input_gives_one_line_and_exit_2_and_no_file() {
     }
 }
 
+/// The benchmark refuses bad arguments at once, in one line, before any run.
+#[test]
+fn bench_refuses_bad_arguments_in_one_line() {
+    let dir = temp_dir("bench-bad");
+    let cases: &[&[&str]] = &[
+        &["--repeats", "0"],
+        &["--sizes", "7"],
+        &["--sizes", "2e5"],
+        &["--baseline", "/nonexistent/granlog"],
+        &["--baseline", "/bin/true"],
+    ];
+    for case in cases {
+        let o = granlog(&[&["bench", "--no-queue"], *case].concat(), &dir);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{case:?}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{case:?}: {err}");
+        assert!(err.starts_with("granlog: "), "{case:?}: {err}");
+    }
+}
+
 #[test]
 fn unwritable_output_and_existing_output() {
     let dir = temp_dir("unwritable");

@@ -35,6 +35,11 @@ pub struct BenchArgs {
     /// Skip the event-queue benchmark.
     #[arg(long)]
     no_queue: bool,
+    /// Another granlog binary (e.g. an earlier version) to measure alongside: its runs
+    /// alternate with this one's, and the table gives each case's speed ratio, the median
+    /// over pairs of runs made one after the other.
+    #[arg(long, value_name = "GRANLOG")]
+    baseline: Option<PathBuf>,
 }
 
 fn parse_count(s: &str) -> std::result::Result<u64, String> {
@@ -132,31 +137,74 @@ struct RunReport {
     events_per_second: f64,
     bytes_per_collision: Option<f64>,
     peak_rss_per_disk: Option<f64>,
+    /// Where the run ended (to tell whether a baseline ran the same physics).
+    t: Option<f64>,
+    temperature: Option<f64>,
 }
 
-fn run_once(case: &Case, log: Option<&std::path::Path>) -> Result<RunReport> {
-    let exe = std::env::current_exe().map_err(|error| Error::Io {
+/// The `granlog` binary that runs the cases: this one.
+fn this_exe() -> Result<PathBuf> {
+    std::env::current_exe().map_err(|error| Error::Io {
         path: PathBuf::from("granlog"),
         error,
-    })?;
+    })
+}
+
+/// Runs `case` with the binary `exe`, unrecorded or into `log`.
+fn run_once(
+    exe: &std::path::Path,
+    case: &Case,
+    log: Option<&std::path::Path>,
+) -> Result<RunReport> {
     let args = case.args(log);
-    let out = Command::new(&exe)
+    let command = || format!("{} {}", exe.display(), args.join(" "));
+    let out = Command::new(exe)
         .args(&args)
         .output()
         .map_err(|error| Error::Io {
-            path: exe.clone(),
+            path: exe.to_path_buf(),
             error,
         })?;
     if !out.status.success() {
         return Err(Error::Child {
-            command: format!("granlog {}", args.join(" ")),
+            command: command(),
             message: String::from_utf8_lossy(&out.stderr).trim().to_string(),
         });
     }
     serde_json::from_slice(&out.stdout).map_err(|e| Error::Child {
-        command: format!("granlog {}", args.join(" ")),
+        command: command(),
         message: format!("no JSON summary on stdout: {e}"),
     })
+}
+
+/// Refuses a baseline that is not a granlog binary, before any run (`--version` must
+/// answer "granlog …").
+fn check_baseline(exe: &std::path::Path) -> Result<()> {
+    let out = Command::new(exe)
+        .arg("--version")
+        .output()
+        .map_err(|error| Error::Io {
+            path: exe.to_path_buf(),
+            error,
+        })?;
+    if out.status.success() && out.stdout.starts_with(b"granlog ") {
+        Ok(())
+    } else {
+        Err(Error::config(
+            "baseline",
+            format!("{} is not a granlog binary", exe.display()),
+        ))
+    }
+}
+
+/// Median over pairs of runs of the baseline's run time over ours: the speed-up.
+fn speedup(base: &[RunReport], ours: &[RunReport]) -> f64 {
+    median(
+        base.iter()
+            .zip(ours)
+            .map(|(b, o)| b.run_seconds / o.run_seconds)
+            .collect(),
+    )
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -180,6 +228,17 @@ struct Row {
     bytes: f64,
     rss_unrec: f64,
     rss_rec: f64,
+    /// With a baseline: its medians (unrecorded, recorded M collisions/s) and the
+    /// speed-ups (unrecorded, recorded), and whether it ran the same collisions.
+    baseline: Option<Baseline>,
+}
+
+struct Baseline {
+    unrec_cps: f64,
+    rec_cps: f64,
+    speedup_unrec: f64,
+    speedup_rec: f64,
+    same_run: bool,
 }
 
 /// The event queue alone, on the mix the engine makes: the earliest slot is popped and
@@ -228,6 +287,9 @@ pub fn bench(args: BenchArgs) -> Result<Outcome> {
             "no benchmark case has those sizes (they are 1e4, 1e5, 1e6, 3e6)",
         ));
     }
+    if let Some(b) = &args.baseline {
+        check_baseline(b)?;
+    }
     let dir = args
         .dir
         .clone()
@@ -239,10 +301,12 @@ pub fn bench(args: BenchArgs) -> Result<Outcome> {
     })?;
     let log = dir.join("bench.mcap");
     let result = (|| {
+        let exe = this_exe()?;
         let mut rows = Vec::new();
         let mut raw = Vec::new();
         for case in &cases {
             let (mut unrec, mut rec) = (Vec::new(), Vec::new());
+            let (mut base_unrec, mut base_rec) = (Vec::new(), Vec::new());
             for r in 0..args.repeats {
                 eprintln!(
                     "bench: {} to {} cpp, run {}/{}",
@@ -251,10 +315,33 @@ pub fn bench(args: BenchArgs) -> Result<Outcome> {
                     r + 1,
                     args.repeats
                 );
-                unrec.push(run_once(case, None)?);
-                rec.push(run_once(case, Some(&log))?);
+                // With a baseline, each of our runs follows the baseline's same run.
+                if let Some(b) = &args.baseline {
+                    base_unrec.push(run_once(b, case, None)?);
+                }
+                unrec.push(run_once(&exe, case, None)?);
+                if let Some(b) = &args.baseline {
+                    base_rec.push(run_once(b, case, Some(&log))?);
+                }
+                rec.push(run_once(&exe, case, Some(&log))?);
             }
             let m = |v: &[RunReport], f: fn(&RunReport) -> f64| median(v.iter().map(f).collect());
+            let baseline = args.baseline.as_ref().map(|_| Baseline {
+                unrec_cps: m(&base_unrec, |r| r.collisions_per_second),
+                rec_cps: m(&base_rec, |r| r.collisions_per_second),
+                speedup_unrec: speedup(&base_unrec, &unrec),
+                speedup_rec: speedup(&base_rec, &rec),
+                same_run: base_unrec.iter().zip(&unrec).all(|(b, o)| {
+                    let end = |r: &RunReport| {
+                        (
+                            r.collisions,
+                            r.t.map(f64::to_bits),
+                            r.temperature.map(f64::to_bits),
+                        )
+                    };
+                    end(b) == end(o)
+                }),
+            });
             rows.push(Row {
                 label: case.label(),
                 unrec_cps: m(&unrec, |r| r.collisions_per_second),
@@ -272,11 +359,17 @@ pub fn bench(args: BenchArgs) -> Result<Outcome> {
                 bytes: m(&rec, |r| r.bytes_per_collision.unwrap_or(f64::NAN)),
                 rss_unrec: m(&unrec, |r| r.peak_rss_per_disk.unwrap_or(f64::NAN)),
                 rss_rec: m(&rec, |r| r.peak_rss_per_disk.unwrap_or(f64::NAN)),
+                baseline,
             });
-            raw.push(serde_json::json!({
+            let mut entry = serde_json::json!({
                 "n": case.n, "eta": case.eta, "cpp": case.cpp,
                 "unrecorded": unrec, "recorded": rec,
-            }));
+            });
+            if args.baseline.is_some() {
+                entry["baseline_unrecorded"] = serde_json::json!(base_unrec);
+                entry["baseline_recorded"] = serde_json::json!(base_rec);
+            }
+            raw.push(entry);
         }
         Ok::<_, Error>((rows, raw))
     })();
@@ -306,6 +399,34 @@ pub fn bench(args: BenchArgs) -> Result<Outcome> {
             r.rss_unrec,
             r.rss_rec
         );
+    }
+    if let Some(b) = &args.baseline {
+        println!();
+        println!(
+            "Against the baseline {} (its runs alternating with these; speed-up = median over pairs of its run time / ours):",
+            b.display()
+        );
+        println!();
+        println!("| case | baseline unrec | this unrec | speed-up | baseline rec | this rec | speed-up |");
+        println!("|---|---|---|---|---|---|---|");
+        for r in &rows {
+            let Some(b) = &r.baseline else { continue };
+            println!(
+                "| {}{} | {:.3} | {:.3} | ×{:.3} | {:.3} | {:.3} | ×{:.3} |",
+                r.label,
+                if b.same_run {
+                    ""
+                } else {
+                    " (the baseline ended elsewhere)"
+                },
+                b.unrec_cps / 1e6,
+                r.unrec_cps / 1e6,
+                b.speedup_unrec,
+                b.rec_cps / 1e6,
+                r.rec_cps / 1e6,
+                b.speedup_rec
+            );
+        }
     }
     println!();
     println!("Each run (cost = recorded run time / unrecorded run time − 1, per pair):");
