@@ -235,6 +235,9 @@ pub trait Observer {
     fn finish(&mut self, _end: &RunEnd) -> Result<()> {
         Ok(())
     }
+    /// Something the person running the simulation should know (one line, without a
+    /// trailing newline); it changes nothing in the run or its log.
+    fn warning(&mut self, _message: &str) {}
 }
 
 /// No observer.
@@ -263,6 +266,10 @@ impl<A: Observer, B: Observer> Observer for (A, B) {
         self.0.finish(e)?;
         self.1.finish(e)
     }
+    fn warning(&mut self, message: &str) {
+        self.0.warning(message);
+        self.1.warning(message);
+    }
 }
 
 impl<T: Observer + ?Sized> Observer for &mut T {
@@ -281,5 +288,8 @@ impl<T: Observer + ?Sized> Observer for &mut T {
     }
     fn finish(&mut self, e: &RunEnd) -> Result<()> {
         (**self).finish(e)
+    }
+    fn warning(&mut self, message: &str) {
+        (**self).warning(message)
     }
 }

@@ -10,9 +10,11 @@ use crate::observer::{CollisionEvent, Derived, EnergySample, Observer, RunEnd, S
 
 const CHECK_EVERY: u64 = 1 << 14;
 
-/// Prints a self-overwriting progress line to stderr (only where stderr is a terminal).
+/// Prints a self-overwriting progress line to stderr (only where stderr is a terminal),
+/// and the run's warnings.
 pub struct Progress {
     enabled: bool,
+    warnings: bool,
     started: Instant,
     last_print: f64,
     n: u64,
@@ -23,10 +25,11 @@ pub struct Progress {
 }
 
 impl Progress {
-    /// A progress line, shown if `enabled`.
-    pub fn new(enabled: bool) -> Self {
+    /// A progress line, shown if `enabled`; warnings printed if `warnings`.
+    pub fn new(enabled: bool, warnings: bool) -> Self {
         Progress {
             enabled,
+            warnings,
             started: Instant::now(),
             last_print: 0.0,
             n: 1,
@@ -106,6 +109,16 @@ impl Observer for Progress {
             eprintln!();
         }
         Ok(())
+    }
+
+    fn warning(&mut self, message: &str) {
+        if self.warnings {
+            // On a line of its own, even in the middle of the progress line.
+            eprintln!(
+                "{}granlog: warning: {message}",
+                if self.printed { "\n" } else { "" }
+            );
+        }
     }
 }
 

@@ -224,6 +224,27 @@ pub fn simulate<O: Observer>(
     Simulation::new(config)?.run(observer, control)
 }
 
+/// The number of energy samples at which a run checks whether it is sampling a gas that
+/// has nearly stopped colliding (see [`sampling_warning`]).
+const SAMPLES_WARNING: u64 = 1_000_000;
+
+/// A warning for a run whose linear sample grid outpaces its collisions a hundred to one
+/// after `samples` samples and `collisions` collisions at time `t`: a gas cooling by Haff's
+/// law with constant ε collides ever more rarely (2C/N grows as
+/// 4/(1−ε²)·ln(1 + t/τ_H)), so a collision target far away is reached only at
+/// astronomical times, while the linear grid adds a sample every `record.sample_dt`.
+fn sampling_warning(config: &Config, samples: u64, collisions: u64, t: f64) -> Option<String> {
+    let dt = config.record.sample_dt?;
+    (samples > 100 * collisions).then(|| {
+        format!(
+            "{samples} energy samples but only {collisions} collisions by t = {t:.3e}: the gas \
+             has nearly stopped colliding, and the linear sample grid (record.sample_dt = {dt}) \
+             adds a sample every {dt}; a stop.until_time or stop.t_floor, or \
+             record.sample_dt = null (the logarithmic grid only), ends such a run"
+        )
+    })
+}
+
 fn run_engine<O: Observer>(
     config: &Config,
     mut engine: Engine,
@@ -320,6 +341,14 @@ fn run_engine<O: Observer>(
                     let label = grid.advance(engine.now());
                     observer.sample(&take_sample(&engine, n, label))?;
                     samples += 1;
+                    if samples == SAMPLES_WARNING {
+                        let collisions = engine.counters().collisions - c0;
+                        if let Some(message) =
+                            sampling_warning(config, samples, collisions, engine.now())
+                        {
+                            observer.warning(&message);
+                        }
+                    }
                     engine.schedule(Scheduled::Sample, grid.next());
                     if let Some(reason) = poll(config, control, &started) {
                         return Ok(reason);
@@ -409,6 +438,15 @@ fn poll(config: &Config, control: &Control, started: &Instant) -> Option<StopRea
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sampling_warning_only_when_samples_outpace_collisions_with_a_linear_grid() {
+        let mut c = Config::default();
+        assert!(super::sampling_warning(&c, 1_000_000, 9_999, 1e7).is_some());
+        assert!(super::sampling_warning(&c, 1_000_000, 10_000, 1e7).is_none());
+        c.record.sample_dt = None;
+        assert!(super::sampling_warning(&c, 1_000_000, 0, 1e7).is_none());
+    }
 
     #[test]
     fn sample_grids_merge() {

@@ -71,6 +71,46 @@ fn bad_input_gives_one_line_and_exit_2_and_no_file() {
     }
 }
 
+/// A constant-ε gas cools by Haff's law and nearly stops colliding; its linear sample grid
+/// then outpaces the collisions, and the run says so (once, and not with `-q`).
+#[test]
+fn a_gas_that_stops_colliding_is_warned_about_its_sample_grid() {
+    let dir = temp_dir("sampling-warning");
+    let args = [
+        "run",
+        "--no-record",
+        "--n",
+        "14",
+        "--eta",
+        "0.15",
+        "--law",
+        "constant",
+        "--eps",
+        "0.8",
+        "--until-time",
+        "2e7",
+    ];
+    let o = granlog(&args, &dir);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let err = stderr(&o);
+    let warnings: Vec<&str> = err.lines().filter(|l| l.contains("warning")).collect();
+    assert_eq!(warnings.len(), 1, "{err}");
+    assert!(
+        warnings[0].starts_with("granlog: warning: 1000000 energy samples"),
+        "{err}"
+    );
+    assert!(warnings[0].contains("record.sample_dt = 10"), "{err}");
+    let o = granlog(&[&args[..], &["-q"]].concat(), &dir);
+    assert_eq!(o.status.code(), Some(0));
+    assert!(!stderr(&o).contains("warning"), "{}", stderr(&o));
+    // A gas that keeps colliding gets none.
+    let o = granlog(
+        &["run", "--no-record", "--n", "300", "--until-cpp", "5"],
+        &dir,
+    );
+    assert!(!stderr(&o).contains("warning"), "{}", stderr(&o));
+}
+
 /// The benchmark refuses bad arguments at once, in one line, before any run.
 #[test]
 fn bench_refuses_bad_arguments_in_one_line() {

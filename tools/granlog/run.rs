@@ -336,7 +336,10 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
         }
     };
     let setup = started.elapsed().as_secs_f64();
-    let progress = Progress::new(!args.quiet && !args.json && std::io::stderr().is_terminal());
+    let progress = Progress::new(
+        !args.quiet && !args.json && std::io::stderr().is_terminal(),
+        !args.quiet,
+    );
     let end = if args.no_record {
         sim.run(&mut (progress, ()), &control)?
     } else {
