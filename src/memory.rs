@@ -89,6 +89,15 @@ impl HugePageAlloc {
             layout
         }
     }
+
+    /// `p`, a block served with `served` (or null), marked for huge pages if it is large.
+    #[inline]
+    fn marked(p: *mut u8, served: std::alloc::Layout) -> *mut u8 {
+        if served.align() == HUGE_PAGE && !p.is_null() {
+            advise_range(p as usize, served.size());
+        }
+        p
+    }
 }
 
 // SAFETY: every block is served by `System` with `served(layout)`, a function of the
@@ -98,11 +107,7 @@ unsafe impl std::alloc::GlobalAlloc for HugePageAlloc {
     #[inline]
     unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
         let served = Self::served(layout);
-        let p = unsafe { std::alloc::System.alloc(served) };
-        if served.align() == HUGE_PAGE && !p.is_null() {
-            advise_range(p as usize, served.size());
-        }
-        p
+        Self::marked(unsafe { std::alloc::System.alloc(served) }, served)
     }
 
     #[inline]
@@ -113,11 +118,7 @@ unsafe impl std::alloc::GlobalAlloc for HugePageAlloc {
     #[inline]
     unsafe fn alloc_zeroed(&self, layout: std::alloc::Layout) -> *mut u8 {
         let served = Self::served(layout);
-        let p = unsafe { std::alloc::System.alloc_zeroed(served) };
-        if served.align() == HUGE_PAGE && !p.is_null() {
-            advise_range(p as usize, served.size());
-        }
-        p
+        Self::marked(unsafe { std::alloc::System.alloc_zeroed(served) }, served)
     }
 
     #[inline]

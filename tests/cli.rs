@@ -4,7 +4,7 @@ mod common;
 
 use std::process::Command;
 
-use common::{granlog, info_json, start_long_run, stderr, temp_dir};
+use common::{assert_refused, granlog, info_json, start_long_run, stderr, temp_dir};
 
 /// Small, quick run flags.
 const QUICK: &[&str] = &["--n", "300", "--until-cpp", "5", "-q"];
@@ -54,19 +54,7 @@ fn bad_input_gives_one_line_and_exit_2_and_no_file() {
         let mut args = vec!["run", "--out", &out, "-q"];
         args.extend_from_slice(case);
         let o = granlog(&args, &dir);
-        let err = stderr(&o);
-        assert_eq!(
-            o.status.code(),
-            Some(2),
-            "{case:?}: status {:?}, stderr {err}",
-            o.status
-        );
-        assert_eq!(
-            err.trim_end().lines().count(),
-            1,
-            "{case:?}: not one line: {err}"
-        );
-        assert!(err.starts_with("granlog: "), "{case:?}: {err}");
+        assert_refused(&o, &format!("{case:?}"));
         assert!(!dir.join(&out).exists(), "{case:?} left a file behind");
     }
 }
@@ -124,10 +112,7 @@ fn bench_refuses_bad_arguments_in_one_line() {
     ];
     for case in cases {
         let o = granlog(&[&["bench", "--no-queue"], *case].concat(), &dir);
-        let err = stderr(&o);
-        assert_eq!(o.status.code(), Some(2), "{case:?}: {err}");
-        assert_eq!(err.trim_end().lines().count(), 1, "{case:?}: {err}");
-        assert!(err.starts_with("granlog: "), "{case:?}: {err}");
+        assert_refused(&o, &format!("{case:?}"));
     }
 }
 

@@ -159,6 +159,24 @@ pub fn stderr(o: &std::process::Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// Asserts that `o` is a refusal: exit code 2 and one line on stderr starting
+/// "granlog: " (`what` names the case in a failure).
+pub fn assert_refused(o: &std::process::Output, what: &str) {
+    let err = stderr(o);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{what}: status {:?}, stderr {err}",
+        o.status
+    );
+    assert_eq!(
+        err.trim_end().lines().count(),
+        1,
+        "{what}: not one line: {err}"
+    );
+    assert!(err.starts_with("granlog: "), "{what}: {err}");
+}
+
 /// `granlog info FILE --json`, parsed.
 pub fn info_json(file: &str, dir: &std::path::Path) -> serde_json::Value {
     let o = granlog(&["info", file, "--json"], dir);
