@@ -26,6 +26,11 @@
 //! coordinates alone, while the disk's record is still on its way. Two extra slots hold
 //! the next energy sample and the stop time.
 //!
+//! The grid is reviewed every `review_window` collisions from counters alone
+//! (`Engine::review_grid`): when the scans find far fewer disks per cell than a
+//! homogeneous gas at η = 0.1 does (a dilute gas, clusters dissolved), it is rebuilt with
+//! wider cells, and narrowed back, never below [`cell_target`], when they find more.
+//!
 //! A disk is filed in the cell it crosses into only once it is [`crossing_margin`] past
 //! the edge, so one that a collision turns back does not cross straight back; the grid
 //! keeps at least [`MIN_CELLS_PER_SIDE`] cells per side, so that the periodic image a pair
@@ -61,7 +66,8 @@ const CELL_TARGET_ETA: f64 = 0.1;
 /// homogeneous gas — N = 2·10⁴, η = 0.01: 0.25 → 0.63, 27.7 → 8.3 events per collision —
 /// but not a clustering one, whose clusters then crowd the cells: η = 0.02, ε = 0.6 (TC
 /// model), 400 collisions per particle, 2.5σ / 3.5σ / 4.5σ / 5.6σ: 0.40 / 0.34 / 0.26 /
-/// 0.16. So they stay 2.5σ; a grid that follows the state would have both.
+/// 0.16. So a run starts at 2.5σ, and the grid follows the state from there
+/// (`Engine::review_grid`): it widens where the scans find the cells nearly empty.
 pub fn cell_target(eta: f64, sigma: f64) -> f64 {
     CELL_TARGET * sigma * (CELL_TARGET_ETA / eta.max(CELL_TARGET_ETA)).sqrt()
 }
@@ -94,10 +100,32 @@ pub fn min_box_side(sigma: f64) -> f64 {
 /// [`cell_target`] wide, but at least [`MIN_CELLS_PER_SIDE`] per side (the box is
 /// never smaller than [`min_box_side`]).
 fn engine_grid(n: usize, l: f64, eta: f64, sigma: f64) -> CellGrid {
-    let target = cell_target(eta, sigma).min(l / MIN_CELLS_PER_SIDE as f64);
+    grid_of_width(n, l, cell_target(eta, sigma), sigma)
+}
+
+/// A grid of cells about `target` wide (but at least [`MIN_CELLS_PER_SIDE`] per side).
+fn grid_of_width(n: usize, l: f64, target: f64, sigma: f64) -> CellGrid {
+    let target = target.min(l / MIN_CELLS_PER_SIDE as f64);
     let grid = CellGrid::new(n, l, target, min_cell_width(sigma));
     debug_assert!(grid.nc >= MIN_CELLS_PER_SIDE || l < min_box_side(sigma));
     grid
+}
+
+/// Disks per scanned cell the grid aims at when it widens (see `Engine::review_grid`):
+/// what the scans of a homogeneous gas see at η = 0.1 in cells of [`CELL_TARGET`].
+const SCAN_OCCUPANCY: f64 = 1.0;
+
+/// How far the width the occupancy asks for must be from the grid's before the grid is
+/// rebuilt (a rebuild re-predicts every disk, some N/2 collisions' worth of work).
+const REVIEW_HYSTERESIS: f64 = 0.2;
+
+/// The widest cells, in diameters, a review chooses.
+const WIDEST_CELL: f64 = 16.0;
+
+/// Collisions between two reviews of the grid: N (one collision per disk, two per
+/// particle in 2C/N), at least 1000.
+fn review_window(n: usize) -> u64 {
+    (n as u64).max(1000)
 }
 
 /// Share of the room a cell leaves beyond a diameter that [`crossing_margin`] uses.
@@ -181,6 +209,8 @@ struct Gathered {
     ids: [u32; 9 * crate::cells::INLINE],
     len: usize,
     crowded: Vec<u32>,
+    /// How many cells were gathered.
+    cells: usize,
 }
 
 impl Default for Gathered {
@@ -189,6 +219,7 @@ impl Default for Gathered {
             ids: [0; 9 * crate::cells::INLINE],
             len: 0,
             crowded: Vec::new(),
+            cells: 0,
         }
     }
 }
@@ -235,12 +266,15 @@ pub struct Counters {
     pub crossings: u64,
     /// Stale predicted collisions.
     pub invalidated: u64,
+    /// Rebuilds of the cell grid (`Engine::review_grid`).
+    pub regrids: u64,
 }
 
 /// The simulation state and its scheduler.
 #[derive(Debug, Clone)]
 pub struct Engine {
     bx: PeriodicBox,
+    sigma: f64,
     sigma2: f64,
     mass: f64,
     law: Law,
@@ -251,6 +285,12 @@ pub struct Engine {
     cells: CellGrid,
     // How far past its cell's edges a disk flies before it is filed in the next cell.
     margin: f64,
+    // The narrowest cells a review of the grid may choose: those of the packing fraction.
+    base_width: f64,
+    // Cells scanned and disks found in them since the grid's last review, and the
+    // collision count of the next review.
+    scanned: (u64, u64),
+    next_review: u64,
     // Whether events request the queue runner-up's lines (large systems only).
     look_ahead: bool,
     // Each disk's next crossing step, as `encode_step` writes it (kept by
@@ -318,6 +358,7 @@ impl Engine {
         let cells = engine_grid(n, l, config.eta, config.sigma);
         let mut e = Engine {
             bx: PeriodicBox { l },
+            sigma: config.sigma,
             sigma2: config.sigma * config.sigma,
             mass: config.mass,
             law: config.restitution,
@@ -325,7 +366,10 @@ impl Engine {
             now,
             disks,
             margin: crossing_margin(cells.width, config.sigma, cells.nc),
+            base_width: cells.width,
             cells,
+            scanned: (0, 0),
+            next_review: collisions + review_window(n),
             steps: crate::memory::filled(n, 0),
             look_ahead: n >= LOOK_AHEAD_MIN_DISKS,
             skips: Vec::new(),
@@ -337,19 +381,60 @@ impl Engine {
             kinetic: 0.0,
             dissipated,
         };
-        for i in 0..n {
+        e.kinetic = e.kinetic_energy();
+        e.file_and_predict_all();
+        e
+    }
+
+    /// Files every disk in the grid (empty) and plans it afresh.
+    fn file_and_predict_all(&mut self) {
+        for i in 0..self.n {
             // Cell coordinates in the disk's reference frame (x_ref + drift, unwrapped),
             // where the crossing times are computed.
-            let p = e.disks[i].state.position_at(now);
-            let w = e.cells.width;
+            let p = self.disks[i].state.position_at(self.now);
+            let w = self.cells.width;
             let (cx, cy) = ((p.x / w).floor() as i32, (p.y / w).floor() as i32);
-            e.cells.insert(i as u32, cx, cy);
+            self.cells.insert(i as u32, cx, cy);
         }
-        e.kinetic = e.kinetic_energy();
-        for i in 0..n {
-            e.predict(i);
+        for i in 0..self.n {
+            self.predict(i);
         }
-        e
+    }
+
+    /// Reviews the cell width after every `review_window` collisions: a grid whose scans
+    /// find far fewer than [`SCAN_OCCUPANCY`] disks per cell (a dilute gas, or one whose
+    /// clusters have dissolved) is rebuilt wider, w′ = w·√(occupancy target / seen), and
+    /// one whose scans find more narrows back, never below the packing fraction's width
+    /// ([`cell_target`]), nor above [`WIDEST_CELL`] diameters. Wider cells mean fewer
+    /// crossings and more pairs per scan; in a dilute gas the crossings dominate.
+    ///
+    /// The decision reads only counters, so a run takes it at the same collisions every
+    /// time; and since every pair is predicted from the two reference states alone
+    /// ([`crate::collision::predict_pair`]), re-filing and re-planning every disk changes
+    /// the work but not one collision.
+    fn review_grid(&mut self) {
+        self.next_review = self.counters.collisions + review_window(self.n);
+        let (cells, found) = std::mem::take(&mut self.scanned);
+        if cells == 0 {
+            return;
+        }
+        let seen = (found as f64 / cells as f64).max(1e-3);
+        let w = self.cells.width;
+        let wanted =
+            (w * (SCAN_OCCUPANCY / seen).sqrt()).clamp(self.base_width, WIDEST_CELL * self.sigma);
+        if (wanted / w - 1.0).abs() < REVIEW_HYSTERESIS {
+            return;
+        }
+        let grid = grid_of_width(self.n, self.bx.l, wanted, self.sigma);
+        if grid.nc == self.cells.nc {
+            return;
+        }
+        // The old grid goes first, so that both never hold memory at once.
+        self.cells = CellGrid::new(0, self.bx.l, self.bx.l, self.bx.l);
+        self.cells = grid;
+        self.margin = crossing_margin(self.cells.width, self.sigma, self.cells.nc);
+        self.counters.regrids += 1;
+        self.file_and_predict_all();
     }
 
     /// Current simulated time.
@@ -483,6 +568,9 @@ impl Engine {
                     continue;
                 }
                 if let Some(ev) = self.collide(i, j) {
+                    if self.counters.collisions >= self.next_review {
+                        self.review_grid();
+                    }
                     return Event::Collision(ev);
                 }
                 // Not approaching after all (a tangent pass, or round-off at grazing
@@ -692,7 +780,7 @@ impl Engine {
 
     /// Improves `next` with disk `i`'s collisions with the disks filed in `cells`.
     #[inline]
-    fn scan_cells(&self, i: usize, cells: &[u32], next: &mut Prediction) {
+    fn scan_cells(&mut self, i: usize, cells: &[u32], next: &mut Prediction) {
         let mut found = Gathered::default();
         self.gather(cells, &mut found);
         self.improve_gathered(i, &found, next);
@@ -709,13 +797,16 @@ impl Engine {
             k = self.cells.gather(c, &mut out.ids, k, &mut out.crowded);
         }
         out.len = k;
+        out.cells = cells.len();
         for &j in &out.ids[..k] {
             prefetch(&self.disks[j as usize]);
         }
     }
 
     #[inline]
-    fn improve_gathered(&self, i: usize, found: &Gathered, next: &mut Prediction) {
+    fn improve_gathered(&mut self, i: usize, found: &Gathered, next: &mut Prediction) {
+        self.scanned.0 += found.cells as u64;
+        self.scanned.1 += (found.len + found.crowded.len()) as u64;
         self.improve(i, &found.ids[..found.len], next);
         if !found.crowded.is_empty() {
             self.improve(i, &found.crowded, next);

@@ -72,7 +72,7 @@ fn advise_range(start: usize, bytes: usize) {
 }
 
 /// The global allocator the `granlog` binary uses: the system's, except that blocks of
-/// [`HUGE_PAGE`] or more start on a 2 MiB boundary and are marked `MADV_HUGEPAGE`
+/// 2 MiB or more start on a 2 MiB boundary and are marked `MADV_HUGEPAGE`
 /// (Linux), so that every byte of the engine's big arrays can be backed by huge pages —
 /// with the system's own alignment a 6 MB array holds only two whole 2 MiB pages, and
 /// its first and last megabytes stay on 4 KiB pages.

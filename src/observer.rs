@@ -193,7 +193,8 @@ pub struct Derived {
     pub number_density: f64,
     /// Contact value g2(σ).
     pub g2: f64,
-    /// Cells per side of the grid.
+    /// Cells per side of the grid at the start (the engine may widen it later, see
+    /// `Engine::review_grid`; the collisions do not depend on it).
     pub cells_per_side: u32,
     /// Set when the run continues another one (`granlog run --resume`).
     #[serde(default, skip_serializing_if = "Option::is_none")]

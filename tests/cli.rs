@@ -347,11 +347,14 @@ fn rerun_from_a_log_gives_the_same_bytes() {
 #[test]
 fn resume_continues_the_collision_stream_exactly() {
     let dir = temp_dir("resume");
+    // A dilute gas, whose engine widens its cells on the way (`Engine::review_grid`): the
+    // resumed engine starts from the packing fraction's grid again and widens at other
+    // collisions, which must not change one of them.
     let common = [
         "--n",
         "400",
         "--eta",
-        "0.2",
+        "0.02",
         "--seed",
         "3",
         "--snapshot-every-cpp",

@@ -445,6 +445,7 @@ fn every_collision_is_the_one_brute_force_finds_next() {
         (40, 0.01, Law::Elastic),
         (200, 0.1, Law::PAPER),
     ];
+    let mut regrids = 0;
     for (n, eta, law) in cases {
         let config = small(n, eta, law, 1e9, 5);
         let mut engine = engine_for(&config);
@@ -484,5 +485,8 @@ fn every_collision_is_the_one_brute_force_finds_next() {
             );
             done += 1;
         }
+        regrids += engine.counters().regrids;
     }
+    // The dilute systems widen their grids on the way (the collisions must not change).
+    assert!(regrids > 0, "no system rebuilt its grid");
 }
