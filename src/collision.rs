@@ -583,10 +583,9 @@ mod tests {
             }
             cases.push((a, b));
         }
-        let a = cases[0].0;
-        cases.push((a, a));
         let mut hits = 0;
         for pair in cases.chunks_exact(2) {
+            // Lane 0 holds the partner made for `a` (touching it, in one case in seven).
             let (a, b0, b1) = (pair[0].0, pair[0].1, pair[1].1);
             let now = a.t.max(b0.t).max(b1.t) + 0.5;
             let lanes = pair_contact_times2(&a, [&b0, &b1], &bx, 1.0, now);
@@ -597,6 +596,7 @@ mod tests {
             }
         }
         assert!(hits > 1000, "{hits}");
+        let a = cases[0].0;
         let self_pair = pair_contact_times2(&a, [&a, &a], &bx, 1.0, a.t + 0.5);
         assert_eq!(self_pair, [f64::INFINITY; 2]);
     }

@@ -224,8 +224,9 @@ pub fn simulate<O: Observer>(
     Simulation::new(config)?.run(observer, control)
 }
 
-/// The number of energy samples at which a run checks whether it is sampling a gas that
-/// has nearly stopped colliding (see [`sampling_warning`]).
+/// The first number of energy samples at which a run checks whether it is sampling a gas
+/// that has nearly stopped colliding (see [`sampling_warning`]); it checks again at ten
+/// times as many, and so on, until it has warned once.
 const SAMPLES_WARNING: u64 = 1_000_000;
 
 /// A warning for a run whose linear sample grid outpaces its collisions a hundred to one
@@ -278,6 +279,7 @@ fn run_engine<O: Observer>(
     let mut last_snapshot_collisions = None;
     let mut collapse = CollapseWatch::new(n, c0, now);
     let mut samples = 0u64;
+    let mut next_sampling_check = SAMPLES_WARNING;
     let check_every = control.check_every.filter(|&k| k > 0);
     let mut checker = check_every.map(|k| Checker::new(&engine, config.sigma, config.mass, k));
 
@@ -341,13 +343,16 @@ fn run_engine<O: Observer>(
                     let label = grid.advance(engine.now());
                     observer.sample(&take_sample(&engine, n, label))?;
                     samples += 1;
-                    if samples == SAMPLES_WARNING {
+                    if samples == next_sampling_check {
                         let collisions = engine.counters().collisions - c0;
-                        if let Some(message) =
-                            sampling_warning(config, samples, collisions, engine.now())
-                        {
-                            observer.warning(&message);
-                        }
+                        next_sampling_check =
+                            match sampling_warning(config, samples, collisions, engine.now()) {
+                                Some(message) => {
+                                    observer.warning(&message);
+                                    u64::MAX
+                                }
+                                None => samples.saturating_mul(10),
+                            };
                     }
                     engine.schedule(Scheduled::Sample, grid.next());
                     if let Some(reason) = poll(config, control, &started) {
