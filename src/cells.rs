@@ -67,9 +67,7 @@ impl CellGrid {
     /// A grid for `n_disks` disks in a box of side `l`, with cells about `target` wide but
     /// never narrower than `min_width`.
     pub fn new(n_disks: usize, l: f64, target: f64, min_width: f64) -> Self {
-        let by_target = (l / target).floor().max(1.0);
-        let by_min = (l / min_width).floor().max(1.0);
-        let nc = by_target.min(by_min) as u32;
+        let nc = Self::cells_per_side(l, target, min_width);
         CellGrid {
             nc,
             width: l / nc as f64,
@@ -83,6 +81,13 @@ impl CellGrid {
             coords: crate::memory::filled(n_disks, (0, 0)),
             spill: HashMap::default(),
         }
+    }
+
+    /// The cells per side [`CellGrid::new`] makes for these arguments.
+    pub fn cells_per_side(l: f64, target: f64, min_width: f64) -> u32 {
+        let by_target = (l / target).floor().max(1.0);
+        let by_min = (l / min_width).floor().max(1.0);
+        by_target.min(by_min) as u32
     }
 
     /// Cell coordinate (0..nc) of a coordinate already wrapped into [0, L).

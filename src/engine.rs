@@ -105,10 +105,14 @@ fn engine_grid(n: usize, l: f64, eta: f64, sigma: f64) -> CellGrid {
 
 /// A grid of cells about `target` wide (but at least [`MIN_CELLS_PER_SIDE`] per side).
 fn grid_of_width(n: usize, l: f64, target: f64, sigma: f64) -> CellGrid {
-    let target = target.min(l / MIN_CELLS_PER_SIDE as f64);
-    let grid = CellGrid::new(n, l, target, min_cell_width(sigma));
+    let grid = CellGrid::new(n, l, capped_width(l, target), min_cell_width(sigma));
     debug_assert!(grid.nc >= MIN_CELLS_PER_SIDE || l < min_box_side(sigma));
     grid
+}
+
+/// `target`, or less if the box would have fewer than [`MIN_CELLS_PER_SIDE`] of them.
+fn capped_width(l: f64, target: f64) -> f64 {
+    target.min(l / MIN_CELLS_PER_SIDE as f64)
 }
 
 /// Disks per scanned cell the grid aims at when it widens (see `Engine::review_grid`):
@@ -425,13 +429,14 @@ impl Engine {
         if (wanted / w - 1.0).abs() < REVIEW_HYSTERESIS {
             return;
         }
-        let grid = grid_of_width(self.n, self.bx.l, wanted, self.sigma);
-        if grid.nc == self.cells.nc {
+        let l = self.bx.l;
+        let nc = CellGrid::cells_per_side(l, capped_width(l, wanted), min_cell_width(self.sigma));
+        if nc == self.cells.nc {
             return;
         }
-        // The old grid goes first, so that both never hold memory at once.
-        self.cells = CellGrid::new(0, self.bx.l, self.bx.l, self.bx.l);
-        self.cells = grid;
+        // The old grid goes first, so that the two never hold memory at once.
+        self.cells = CellGrid::new(0, l, l, l);
+        self.cells = grid_of_width(self.n, l, wanted, self.sigma);
         self.margin = crossing_margin(self.cells.width, self.sigma, self.cells.nc);
         self.counters.regrids += 1;
         self.file_and_predict_all();
