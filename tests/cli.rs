@@ -109,7 +109,9 @@ fn bench_refuses_bad_arguments_in_one_line() {
         &["--sizes", "2e5"],
         &["--baseline", "/nonexistent/granlog"],
         &["--baseline", "/bin/true"],
+        &["--baseline", "notes.txt"], // a file here, not a program on the PATH
     ];
+    std::fs::write(dir.join("notes.txt"), "not a program").unwrap();
     for case in cases {
         let o = granlog(&[&["bench", "--no-queue"], *case].concat(), &dir);
         assert_refused(&o, &format!("{case:?}"));

@@ -177,22 +177,25 @@ fn run_once(
     })
 }
 
-/// Refuses a baseline that is not a granlog binary, before any run (`--version` must
+/// The baseline binary to run: a file that exists, made absolute (so that `old-granlog`
+/// means the file here, not a program on the PATH), or else the name as given (a program
+/// on the PATH). Refused, before any run, if it is not a granlog binary (`--version` must
 /// answer "granlog …").
-fn check_baseline(exe: &std::path::Path) -> Result<()> {
-    let out = Command::new(exe)
+fn resolve_baseline(given: &std::path::Path) -> Result<PathBuf> {
+    let exe = std::fs::canonicalize(given).unwrap_or_else(|_| given.to_path_buf());
+    let out = Command::new(&exe)
         .arg("--version")
         .output()
         .map_err(|error| Error::Io {
-            path: exe.to_path_buf(),
+            path: given.to_path_buf(),
             error,
         })?;
     if out.status.success() && out.stdout.starts_with(b"granlog ") {
-        Ok(())
+        Ok(exe)
     } else {
         Err(Error::config(
             "baseline",
-            format!("{} is not a granlog binary", exe.display()),
+            format!("{} is not a granlog binary", given.display()),
         ))
     }
 }
@@ -272,7 +275,7 @@ fn queue_bench<Q: Queue>(slots: usize, ops_target: u64, repeats: usize) -> f64 {
     median(rates)
 }
 
-pub fn bench(args: BenchArgs) -> Result<Outcome> {
+pub fn bench(mut args: BenchArgs) -> Result<Outcome> {
     if args.repeats == 0 {
         return Err(Error::config("repeats", "--repeats must be at least 1"));
     }
@@ -288,7 +291,7 @@ pub fn bench(args: BenchArgs) -> Result<Outcome> {
         ));
     }
     if let Some(b) = &args.baseline {
-        check_baseline(b)?;
+        args.baseline = Some(resolve_baseline(b)?);
     }
     let dir = args
         .dir
