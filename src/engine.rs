@@ -120,7 +120,8 @@ fn capped_width(l: f64, target: f64) -> f64 {
 const SCAN_OCCUPANCY: f64 = 1.0;
 
 /// How far the width the occupancy asks for must be from the grid's before the grid is
-/// rebuilt (a rebuild re-predicts every disk, some N/2 collisions' worth of work).
+/// rebuilt (a rebuild plans every disk afresh: the pair tests of some N/2 collisions, each
+/// of which plans two).
 const REVIEW_HYSTERESIS: f64 = 0.2;
 
 /// The widest cells, in diameters, a review chooses.
