@@ -41,12 +41,14 @@
 use crate::cells::CellGrid;
 use crate::collision::{collide, energy_loss, pair_contact_time, pair_contact_times2, DiskState};
 use crate::config::Config;
+use crate::earliest::Earliest;
 use crate::geometry::{PeriodicBox, Vec2};
 use crate::init::InitialState;
 use crate::memory::prefetch;
 use crate::observer::{CollisionEvent, Derived, StateView};
 use crate::queue::EventQueue;
 use crate::restitution::Law;
+use crate::select::select;
 
 /// Target cell width in diameters for dilute gases. Wider cells mean fewer crossings but
 /// more pairs per scan.
@@ -156,8 +158,8 @@ pub fn crossing_margin(width: f64, sigma: f64, nc: u32) -> f64 {
 /// A crossing step (±1, 0) or (0, ±1) in two bits: bit 1 the axis (set: y), bit 0 the sign
 /// (set: −).
 #[inline]
-fn encode_step((dx, dy): (i32, i32)) -> u8 {
-    ((dy != 0) as u8) << 1 | (dx + dy < 0) as u8
+fn encode_step(along_y: bool, negative: bool) -> u8 {
+    (along_y as u8) << 1 | negative as u8
 }
 
 /// The step [`encode_step`] wrote.
@@ -605,8 +607,8 @@ impl Engine {
     /// plan: the kept collision (if its partner has not collided since) against the disks
     /// of the three cells that just became neighbours.
     fn cross(&mut self, i: usize) {
+        debug_assert_eq!(self.next_crossing(i), (self.now, self.steps[i]));
         let (dx, dy) = decode_step(self.steps[i]);
-        debug_assert_eq!(self.next_crossing(i), (self.now, (dx, dy)));
         let (cx, cy) = self.cells.coords(i as u32);
         let (cx, cy) = (cx + dx, cy + dy);
         self.counters.crossings += 1;
@@ -715,7 +717,7 @@ impl Engine {
     fn schedule_disk(&mut self, i: usize, next: Prediction) {
         self.disks[i].next = next;
         let (crossing_t, step) = self.next_crossing(i);
-        self.steps[i] = encode_step(step);
+        self.steps[i] = step;
         self.queue.set(i, next.t.min(crossing_t));
     }
 
@@ -748,22 +750,18 @@ impl Engine {
     }
 
     /// Disk `i`'s next cell crossing: its time (never before now) and the step (dx, dy)
-    /// to the cell it is filed in next, from its reference frame, where cell (cx, cy)
+    /// to the cell it is filed in next (as [`encode_step`] writes it), from its reference frame, where cell (cx, cy)
     /// spans [cx·w − m, (cx + 1)·w + m] along x (m the [`crossing_margin`]), and alike
     /// along y. Written as selections: a velocity's sign is data a branch predictor
     /// cannot guess.
     #[inline]
-    fn next_crossing(&self, i: usize) -> (f64, (i32, i32)) {
+    fn next_crossing(&self, i: usize) -> (f64, u8) {
         let d = &self.disks[i].state;
         let (w, m) = (self.cells.width, self.margin);
         let (ix, iy) = self.cells.coords(i as u32);
         // Time to the boundary ahead along one axis; +∞ at rest along it.
         let cross = |r: f64, v: f64, c: i32| -> f64 {
-            let edge = if v > 0.0 {
-                (c + 1) as f64 * w + m
-            } else {
-                c as f64 * w - m
-            };
+            let edge = select(v > 0.0, (c + 1) as f64 * w + m, c as f64 * w - m);
             let t = d.t + (edge - r) / v;
             let t = if t < self.now { self.now } else { t };
             if v == 0.0 {
@@ -773,15 +771,11 @@ impl Engine {
             }
         };
         let (tx, ty) = (cross(d.x, d.vx, ix), cross(d.y, d.vy, iy));
-        let sign = |v: f64| if v > 0.0 { 1 } else { -1 };
-        let along_x = tx <= ty;
-        let t = if along_x { tx } else { ty };
-        let step = if along_x {
-            (sign(d.vx), 0)
-        } else {
-            (0, sign(d.vy))
-        };
-        (t, step)
+        let along_y = ty < tx;
+        let t = select(along_y, ty, tx);
+        // The step's sign: − unless the velocity along its axis is positive.
+        let negative = select(along_y, d.vy, d.vx) <= 0.0;
+        (t, encode_step(along_y, negative))
     }
 
     /// Improves `next` with disk `i`'s collisions with the disks filed in `cells`.
@@ -799,14 +793,19 @@ impl Engine {
     fn gather(&self, cells: &[u32], out: &mut Gathered) {
         debug_assert!(cells.len() <= 9);
         let mut k = 0;
+        let last = self.disks.len() - 1;
         for &c in cells {
+            let start = k;
             k = self.cells.gather(c, &mut out.ids, k, &mut out.crowded);
+            // All the record's slots, a fixed count (how many the cell holds is data a
+            // branch predictor cannot guess); an empty slot's request goes to the last
+            // disk's record, which stays in cache.
+            for &j in &out.ids[start..start + crate::cells::INLINE] {
+                prefetch(&self.disks[(j as usize).min(last)]);
+            }
         }
         out.len = k;
         out.cells = cells.len();
-        for &j in &out.ids[..k] {
-            prefetch(&self.disks[j as usize]);
-        }
     }
 
     #[inline]
@@ -822,13 +821,18 @@ impl Engine {
     /// Improves `next` with disk `i`'s collisions with the disks `others` (disk `i` itself
     /// among them is never a partner: its time is +∞). The result does not depend on
     /// their order: equal times go to the lower partner id. Pairs are computed two at a
-    /// time ([`pair_contact_times2`]).
+    /// time ([`pair_contact_times2`]) and their earliest kept without a branch per pair
+    /// ([`Earliest`]).
     #[inline]
     fn improve(&self, i: usize, others: &[u32], next: &mut Prediction) {
         let now = self.now;
         let di = &self.disks[i].state;
         let (bx, sigma2) = (self.bx, self.sigma2);
         let mut pairs = others.chunks_exact(2);
+        // The pairs go through a running two-lane minimum, and only its winner through
+        // `consider`; a tangent pass in force (almost never) counts as never.
+        let unless_skipped = |j: u32, t: f64| if self.skipped(i, j) { f64::INFINITY } else { t };
+        let mut earliest = Earliest::new();
         for js in &mut pairs {
             let (j0, j1) = (js[0], js[1]);
             let t = pair_contact_times2(
@@ -841,13 +845,15 @@ impl Engine {
                 sigma2,
                 now,
             );
-            self.consider(i, j0, t[0], next);
-            self.consider(i, j1, t[1], next);
+            let t = [unless_skipped(j0, t[0]), unless_skipped(j1, t[1])];
+            earliest.offer(t, [j0, j1], now);
         }
         for &j in pairs.remainder() {
             let t = pair_contact_time(di, &self.disks[j as usize].state, &bx, sigma2, now);
-            self.consider(i, j, t, next);
+            earliest.offer([unless_skipped(j, t), f64::INFINITY], [j, u32::MAX], now);
         }
+        let (t, j) = earliest.winner();
+        self.consider(i, j, t, next);
     }
 
     /// Keeps the pair (i, j), due at `t`, in `next` if it is earlier (or as early and
@@ -857,14 +863,15 @@ impl Engine {
         // Never in the past (a safety net for round-off: the pair would have been found
         // touching earlier). +∞ (never) loses every comparison below.
         let t = if t < self.now { self.now } else { t };
-        let tie = t == next.t && t != f64::INFINITY && j < next.partner;
-        if (t < next.t || tie) && !self.skipped(i, j) {
-            *next = Prediction {
-                t,
-                partner: j,
-                partner_count: self.disks[j as usize].state.count,
-            };
-        }
+        // Whether the pair wins is data a branch predictor cannot guess: the decision is
+        // computed without short-circuits and applied as selections (conditional moves).
+        let tie = (t == next.t) & (t != f64::INFINITY) & (j < next.partner);
+        let take = ((t < next.t) | tie) & !self.skipped(i, j);
+        // Partner u32::MAX (no pair) is never taken; its count is not read.
+        let count = self.disks[(j as usize).min(self.n - 1)].state.count;
+        next.t = select(take, t, next.t);
+        next.partner = std::hint::select_unpredictable(take, j, next.partner);
+        next.partner_count = std::hint::select_unpredictable(take, count, next.partner_count);
     }
 
     /// Whether the pair (i, j) is a tangent pass still in force.
@@ -904,5 +911,59 @@ impl Engine {
             });
         }
         best
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Disk 0 runs along y = 10 past disk 1, exactly one diameter above that line (a
+    /// tangent contact at t = 5), towards disk 2 (contact at t = 6); cells are 2.5 wide,
+    /// so disk 0 sees both from t ≈ 3.7 on.
+    fn grazing_then_head_on() -> Engine {
+        let l: f64 = 20.0;
+        let config = Config {
+            n: 3,
+            eta: 3.0 * std::f64::consts::PI / (4.0 * l * l),
+            restitution: Law::Elastic,
+            ..Config::default()
+        };
+        let at_rest = |x: f64, y: f64| DiskState {
+            x,
+            y,
+            vx: 0.0,
+            vy: 0.0,
+            t: 0.0,
+            count: 0,
+        };
+        let disks = vec![
+            DiskState {
+                vx: 1.0,
+                ..at_rest(2.0, 10.0)
+            },
+            at_rest(7.0, 11.0),
+            at_rest(9.0, 10.0),
+        ];
+        Engine::from_state(&config, disks, 0.0, 0, 0.0)
+    }
+
+    #[test]
+    fn a_dropped_tangent_pass_leaves_the_next_partner_planned() {
+        let mut e = grazing_then_head_on();
+        let plan = |e: &Engine| (e.disks[0].next.t, e.disks[0].next.partner);
+        e.schedule(Scheduled::Stop, 4.0);
+        assert_eq!(e.next_event(), Event::Scheduled(Scheduled::Stop));
+        assert_eq!(plan(&e), (5.0, 1));
+        e.schedule(Scheduled::Stop, 5.5);
+        assert_eq!(e.next_event(), Event::Scheduled(Scheduled::Stop));
+        assert_eq!(e.counters().collisions, 0);
+        // The pair (0, 1) is skipped until one of them collides; disk 0's plan is then
+        // its next pair, not nothing.
+        assert_eq!(plan(&e), (6.0, 2));
+        match e.next_event() {
+            Event::Collision(c) => assert_eq!((c.t, c.i, c.j), (6.0, 0, 2)),
+            other => panic!("expected the head-on collision, got {other:?}"),
+        }
     }
 }

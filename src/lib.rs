@@ -18,6 +18,7 @@ pub mod check;
 pub mod collision;
 pub mod config;
 pub mod diff;
+pub mod earliest;
 pub mod engine;
 pub mod error;
 pub mod geometry;
@@ -32,6 +33,7 @@ pub mod replay;
 pub mod restitution;
 pub mod rng;
 pub mod run;
+pub mod select;
 pub mod stats;
 pub mod theory;
 

@@ -89,7 +89,7 @@ impl Observer for Progress {
     #[inline]
     fn collision(&mut self, e: &CollisionEvent) -> Result<()> {
         self.collisions = e.index + 1;
-        if self.enabled && self.collisions % CHECK_EVERY == 0 {
+        if self.enabled && self.collisions.is_multiple_of(CHECK_EVERY) {
             let now = self.started.elapsed().as_secs_f64();
             if now - self.last_print >= 0.25 {
                 self.last_print = now;

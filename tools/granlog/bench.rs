@@ -263,7 +263,7 @@ fn queue_bench<Q: Queue>(slots: usize, ops_target: u64, repeats: usize) -> f64 {
             let (s, t) = q.peek();
             q.set(s, t + exp(&mut rng));
             ops += 2;
-            if rng.next_u64() % 4 == 0 {
+            if rng.next_u64().is_multiple_of(4) {
                 let p = (rng.next_u64() % slots as u64) as usize;
                 q.set(p, t + exp(&mut rng));
                 ops += 1;
