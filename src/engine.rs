@@ -220,12 +220,14 @@ struct Gathered {
     cells: usize,
 }
 
-impl Default for Gathered {
-    fn default() -> Self {
+impl Gathered {
+    /// Nothing gathered yet; `crowded` (emptied) holds the members of crowded cells.
+    fn with_buffer(mut crowded: Vec<u32>) -> Self {
+        crowded.clear();
         Gathered {
             ids: [0; 9 * crate::cells::INLINE],
             len: 0,
-            crowded: Vec::new(),
+            crowded,
             cells: 0,
         }
     }
@@ -305,6 +307,9 @@ pub struct Engine {
     steps: Vec<u8>,
     // Tangent passes in force (almost always none).
     skips: Vec<Skip>,
+    // Buffers for the members of crowded cells a scan gathers, kept so that a scan does
+    // not allocate (two: a collision gathers two neighbourhoods at once).
+    crowded: [Vec<u32>; 2],
     queue: EventQueue,
     counters: Counters,
     kinetic: f64,
@@ -380,6 +385,7 @@ impl Engine {
             steps: crate::memory::filled(n, 0),
             look_ahead: n >= LOOK_AHEAD_MIN_DISKS,
             skips: Vec::new(),
+            crowded: Default::default(),
             queue: EventQueue::new(n + 2),
             counters: Counters {
                 collisions,
@@ -700,8 +706,8 @@ impl Engine {
     fn predict_two(&mut self, i: usize, j: usize) {
         let (ci, ki) = self.block(i);
         let (cj, kj) = self.block(j);
-        let mut found_i = Gathered::default();
-        let mut found_j = Gathered::default();
+        let mut found_i = Gathered::with_buffer(std::mem::take(&mut self.crowded[0]));
+        let mut found_j = Gathered::with_buffer(std::mem::take(&mut self.crowded[1]));
         self.gather(&ci[..ki], &mut found_i);
         self.gather(&cj[..kj], &mut found_j);
         let (mut next_i, mut next_j) = (Prediction::NONE, Prediction::NONE);
@@ -709,6 +715,7 @@ impl Engine {
         self.improve_gathered(j, &found_j, &mut next_j);
         self.schedule_disk(i, next_i);
         self.schedule_disk(j, next_j);
+        self.crowded = [found_i.crowded, found_j.crowded];
     }
 
     /// Stores disk `i`'s best collision and files the earlier of it and the next
@@ -781,9 +788,10 @@ impl Engine {
     /// Improves `next` with disk `i`'s collisions with the disks filed in `cells`.
     #[inline]
     fn scan_cells(&mut self, i: usize, cells: &[u32], next: &mut Prediction) {
-        let mut found = Gathered::default();
+        let mut found = Gathered::with_buffer(std::mem::take(&mut self.crowded[0]));
         self.gather(cells, &mut found);
         self.improve_gathered(i, &found, next);
+        self.crowded[0] = found.crowded;
     }
 
     /// Collects the disks filed in `cells` (a fixed copy per cell, see
