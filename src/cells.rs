@@ -4,7 +4,7 @@
 //!
 //! A cell is one 16-byte record: its member count and its first [`INLINE`] members; the
 //! members past those (a crowded cell, rare at the engine's cell width) are kept in a
-//! side table. So gathering a cell's members reads one record and copies a fixed number
+//! side table ([`crate::spill`]). So gathering a cell's members reads one record and copies a fixed number
 //! of ids, with no list to walk and no branch that depends on how many there are (which
 //! a branch predictor cannot guess), and the three cells of a row of a 3 × 3 block are
 //! 48 contiguous bytes. Member order within a cell is arbitrary: nothing that uses the
@@ -13,8 +13,7 @@
 //! Each disk is filed under integer cell coordinates, which may run past the box (the
 //! engine counts crossings in a disk's own unwrapped frame); the cell is their wrap.
 
-use std::collections::HashMap;
-use std::hash::{BuildHasherDefault, Hasher};
+use crate::spill::Spill;
 
 const NONE: u32 = u32::MAX;
 
@@ -29,26 +28,6 @@ struct Cell {
     ids: [u32; INLINE],
 }
 
-/// Hasher for the side table's cell indices (a multiplicative hash: the keys are small
-/// integers; the table is only ever looked up by key, never iterated, so the output does
-/// not depend on it).
-#[derive(Debug, Default, Clone, Copy)]
-struct CellHasher(u64);
-
-impl Hasher for CellHasher {
-    fn finish(&self) -> u64 {
-        self.0
-    }
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.0 = (self.0.rotate_left(8) ^ b as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-        }
-    }
-    fn write_u32(&mut self, x: u32) {
-        self.0 = (x as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    }
-}
-
 /// Cells of a periodic square box.
 #[derive(Debug, Clone)]
 pub struct CellGrid {
@@ -60,7 +39,7 @@ pub struct CellGrid {
     /// Each disk's cell coordinates.
     coords: Vec<(i32, i32)>,
     /// Members of crowded cells past their first [`INLINE`], by cell index.
-    spill: HashMap<u32, Vec<u32>, BuildHasherDefault<CellHasher>>,
+    spill: Spill,
 }
 
 impl CellGrid {
@@ -79,7 +58,7 @@ impl CellGrid {
                 },
             ),
             coords: crate::memory::filled(n_disks, (0, 0)),
-            spill: HashMap::default(),
+            spill: Spill::default(),
         }
     }
 
@@ -157,7 +136,7 @@ impl CellGrid {
         if n < INLINE {
             cell.ids[n] = i;
         } else {
-            self.spill.entry(index).or_default().push(i);
+            self.spill.push(index, i);
         }
     }
 
@@ -176,17 +155,16 @@ impl CellGrid {
             cell.ids[n - 1] = NONE;
             return;
         }
-        let Some(extra) = self.spill.get_mut(&index) else {
-            debug_assert!(false, "crowded cell {index} has no side table");
-            return;
-        };
         if let Some(p) = cell.ids.iter().position(|&j| j == i) {
-            cell.ids[p] = extra.pop().unwrap_or(NONE);
-        } else if let Some(p) = extra.iter().position(|&j| j == i) {
-            extra.swap_remove(p);
-        }
-        if extra.is_empty() {
-            self.spill.remove(&index);
+            let last = self.spill.pop(index);
+            debug_assert!(
+                last.is_some(),
+                "crowded cell {index} has no spilled members"
+            );
+            cell.ids[p] = last.unwrap_or(NONE);
+        } else {
+            let found = self.spill.remove(index, i);
+            debug_assert!(found, "disk {i} is not in its cell {index}");
         }
     }
 
@@ -212,9 +190,7 @@ impl CellGrid {
         out[k..k + INLINE].copy_from_slice(&c.ids);
         let n = c.n as usize;
         if n > INLINE {
-            if let Some(more) = self.spill.get(&cell) {
-                extra.extend_from_slice(more);
-            }
+            self.spill.extend_into(cell, extra);
         }
         k + n.min(INLINE)
     }
@@ -249,9 +225,7 @@ impl CellGrid {
             f(j);
         }
         if n > INLINE {
-            for &j in self.spill.get(&cell).map(Vec::as_slice).unwrap_or(&[]) {
-                f(j);
-            }
+            self.spill.for_each(cell, f);
         }
     }
 
@@ -340,7 +314,7 @@ mod tests {
         // The side table was used and checked, and it holds exactly the crowded cells.
         assert!(saw_crowded, "no cell ever held more than {INLINE} disks");
         let crowded = g.cells.iter().filter(|c| c.n as usize > INLINE).count();
-        assert_eq!(g.spill.len(), crowded);
+        assert_eq!(g.spill.cells(), crowded);
     }
 
     #[test]

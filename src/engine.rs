@@ -814,6 +814,9 @@ impl Engine {
         }
         out.len = k;
         out.cells = cells.len();
+        for &j in &out.crowded {
+            prefetch(&self.disks[j as usize]);
+        }
     }
 
     #[inline]

@@ -34,6 +34,7 @@ pub mod restitution;
 pub mod rng;
 pub mod run;
 pub mod select;
+pub mod spill;
 pub mod stats;
 pub mod theory;
 
