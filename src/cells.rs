@@ -118,6 +118,14 @@ impl CellGrid {
         }
     }
 
+    /// Asks the CPU to bring in disk `i`'s coordinates (a hint).
+    #[inline]
+    pub fn prefetch_coords(&self, i: u32) {
+        if let Some(c) = self.coords.get(i as usize) {
+            crate::memory::prefetch(c);
+        }
+    }
+
     /// The cell disk `i` is in.
     #[inline]
     pub fn cell_of(&self, i: u32) -> u32 {

@@ -573,9 +573,17 @@ impl Engine {
             }
             let next = self.disks[i].next;
             if next.t == t {
-                // The collision (it wins a tie with the crossing).
+                // The collision (it wins a tie with the crossing). Whether it is still
+                // valid or not, disk i is planned afresh from its 3 × 3 block: those cells
+                // load while the partner's record does.
                 let j = next.partner as usize;
                 self.queue.prefetch(j);
+                prefetch(&self.disks[j]);
+                self.cells.prefetch_coords(j as u32);
+                let (block, k) = self.block(i);
+                for &c in &block[..k] {
+                    self.cells.prefetch_cell(c);
+                }
                 if self.disks[j].state.count != next.partner_count {
                     self.counters.invalidated += 1;
                     self.predict(i);
