@@ -16,8 +16,12 @@ pub const FORMAT_VERSION: u32 = 2;
 pub const PROFILE: &str = "granlog";
 /// Fixed MCAP `library` string: the program, never the mcap crate's own version.
 pub const LIBRARY: &str = concat!("granlog ", env!("CARGO_PKG_VERSION"));
-/// zstd level of the chunks.
-pub const ZSTD_LEVEL: u32 = 3;
+/// zstd level of the chunks. Level 1, not 3: the writer thread runs beside the event
+/// loop, and on this project's machines whatever runs on the other core slows the event
+/// loop (a busy loop there: 6-20 % at N = 1e4); level 1 takes 30 % less of the writer's
+/// time (N = 1e5 to 50 cpp: 0.24 s of CPU against 0.33) for 1 % more bytes (20.39
+/// against 20.17 per collision).
+pub const ZSTD_LEVEL: u32 = 1;
 /// Collisions per `/collisions` message.
 pub const BATCH_SIZE: usize = 4096;
 /// A chunk is closed after this many `/collisions` messages (and after every snapshot).
