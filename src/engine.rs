@@ -765,9 +765,10 @@ impl Engine {
     }
 
     /// Disk `i`'s next cell crossing: its time (never before now) and the step (dx, dy)
-    /// to the cell it is filed in next (as [`encode_step`] writes it), from its reference frame, where cell (cx, cy)
-    /// spans [cx·w − m, (cx + 1)·w + m] along x (m the [`crossing_margin`]), and alike
-    /// along y. Written as selections: a velocity's sign is data a branch predictor
+    /// to the cell it is filed in next, as [`encode_step`] writes it; from its reference
+    /// frame, where cell (cx, cy) spans [cx·w − m, (cx + 1)·w + m] along x (m the
+    /// [`crossing_margin`]), and alike along y. Written as selections ([`select`]): a
+    /// velocity's sign, and which boundary comes first, are data a branch predictor
     /// cannot guess.
     #[inline]
     fn next_crossing(&self, i: usize) -> (f64, u8) {
