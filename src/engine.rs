@@ -575,7 +575,8 @@ impl Engine {
             if next.t == t {
                 // The collision (it wins a tie with the crossing). Whether it is still
                 // valid or not, disk i is planned afresh from its 3 × 3 block: those cells
-                // load while the partner's record does.
+                // load while the partner's record does. (The plan computes the block
+                // again: a collision may re-file the disk in a neighbouring cell.)
                 let j = next.partner as usize;
                 self.queue.prefetch(j);
                 prefetch(&self.disks[j]);
