@@ -4,10 +4,10 @@
 //!
 //! A cell is one 16-byte record: its member count and its first [`INLINE`] members; the
 //! members past those (a crowded cell, rare at the engine's cell width) are kept in a
-//! side table ([`crate::spill`]). So gathering a cell's members reads one record and copies a fixed number
-//! of ids, with no list to walk and no branch that depends on how many there are (which
-//! a branch predictor cannot guess), and the three cells of a row of a 3 × 3 block are
-//! 48 contiguous bytes. Member order within a cell is arbitrary: nothing that uses the
+//! side table ([`crate::spill`]). So gathering a cell's members reads one record and
+//! copies a fixed number of ids, with no list to walk and no branch that depends on how
+//! many there are (which a branch predictor cannot guess), and the three cells of a row
+//! of a 3 × 3 block are 48 contiguous bytes. Member order within a cell is arbitrary: nothing that uses the
 //! grid depends on it.
 //!
 //! Each disk is filed under integer cell coordinates, which may run past the box (the

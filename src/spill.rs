@@ -141,14 +141,17 @@ impl Spill {
 
     /// Takes `cell`'s last spilled member out (`None`: it has none).
     pub fn pop(&mut self, cell: u32) -> Option<u32> {
-        if let Some(more) = self.more.get_mut(&cell) {
-            let id = more.pop();
-            if more.is_empty() {
-                self.more.remove(&cell);
-            }
-            return id;
-        }
         let k = self.find(cell)?;
+        // Only a full entry has members in the side map, and they come last.
+        if self.entries[k].n as usize == PER_ENTRY {
+            if let Some(more) = self.more.get_mut(&cell) {
+                let id = more.pop();
+                if more.is_empty() {
+                    self.more.remove(&cell);
+                }
+                return id;
+            }
+        }
         let e = &mut self.entries[k];
         e.n -= 1;
         let id = std::mem::replace(&mut e.ids[e.n as usize], EMPTY);
@@ -161,23 +164,27 @@ impl Spill {
     /// Takes `id` out of `cell`'s spilled members (the last takes its place); false if
     /// it is not among them.
     pub fn remove(&mut self, cell: u32, id: u32) -> bool {
-        if let Some(more) = self.more.get_mut(&cell) {
-            if let Some(p) = more.iter().position(|&j| j == id) {
-                more.swap_remove(p);
-                if more.is_empty() {
-                    self.more.remove(&cell);
-                }
-                return true;
-            }
-        }
         let Some(k) = self.find(cell) else {
             return false;
         };
         let n = self.entries[k].n as usize;
         let Some(p) = self.entries[k].ids[..n].iter().position(|&j| j == id) else {
-            return false;
+            // Not in the entry: in the side map, if anywhere (the sequence's tail, so a
+            // swap-remove there is one on the whole sequence).
+            let Some(more) = self.more.get_mut(&cell) else {
+                return false;
+            };
+            let Some(q) = more.iter().position(|&j| j == id) else {
+                return false;
+            };
+            more.swap_remove(q);
+            if more.is_empty() {
+                self.more.remove(&cell);
+            }
+            return true;
         };
-        // The sequence's last member (the side map's, if any) fills the hole.
+        // The sequence's last member (the side map's, if any) fills the hole; if `id`
+        // was the last, popping it was all.
         let last = self.pop(cell);
         if last != Some(id) {
             let k = self.find(cell).expect("the entry still holds the hole");
@@ -205,11 +212,13 @@ impl Spill {
         if let Some(k) = self.find(cell) {
             let e = &self.entries[k];
             e.ids[..e.n as usize].iter().for_each(|&j| f(j));
-            self.more
-                .get(&cell)
-                .into_iter()
-                .flatten()
-                .for_each(|&j| f(j));
+            if e.n as usize == PER_ENTRY {
+                self.more
+                    .get(&cell)
+                    .into_iter()
+                    .flatten()
+                    .for_each(|&j| f(j));
+            }
         }
     }
 
