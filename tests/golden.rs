@@ -33,3 +33,24 @@ fn a_fresh_recording_equals_the_golden_log() {
     );
     assert!(report.collisions.0 > 2000);
 }
+
+/// Logs of format version 2 (a snapshot as one message) are still read: the golden log
+/// as version 2 wrote it holds the same records, samples and snapshots as a fresh
+/// recording.
+#[test]
+fn a_format_2_log_reads_as_the_same_recording() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests");
+    let options = DiffOptions {
+        ignore: ["start.version", "start.format_version"]
+            .into_iter()
+            .map(String::from)
+            .collect(),
+        ..DiffOptions::default()
+    };
+    let old = root.join("fixtures/format-v2.mcap");
+    let report = diff_logs(&old, &root.join("golden/golden.mcap"), &options).unwrap();
+    assert!(report.equal(), "{report:#?}");
+    assert_eq!(report.collisions.0, 3000);
+    let summary = granlog::log::read_log(&old, |_| Ok(granlog::log::Flow::Continue)).unwrap();
+    assert!(summary.complete() && summary.snapshots == 5, "{summary:?}");
+}

@@ -137,19 +137,142 @@ fn foreign_and_empty_files_are_refused() {
 
 #[test]
 fn snapshots_encoded_from_the_engine_equal_the_decoded_form() {
-    use granlog::log::Snapshot;
-    // More disks than one block of the direct encoder, and not a multiple of it.
-    let config = small(5000, 0.2, Law::PAPER, 5.0, 31);
+    use granlog::log::snapshot::{pieces, SNAPSHOT_PIECE};
+    use granlog::log::{Snapshot, SnapshotJoiner};
+    // Three pieces, the last one short.
+    let n = 2 * SNAPSHOT_PIECE + 808;
+    let config = small(n as u64, 0.2, Law::PAPER, 5.0, 31);
     let sim = granlog::run::Simulation::new(&config).unwrap();
     let mut engine = sim.engine().clone();
     for _ in 0..3000 {
         engine.next_event();
     }
     let state = engine.state();
-    let (mut direct, mut via) = (Vec::new(), Vec::new());
-    Snapshot::encode_state(4, &state, &mut direct);
     let snap = Snapshot::from_state(4, &state);
-    snap.encode(&mut via);
-    assert_eq!(direct, via);
-    assert_eq!(Snapshot::decode(&direct).unwrap(), snap);
+    let (mut direct, mut via) = (Vec::new(), Vec::new());
+    let mut joiner = SnapshotJoiner::default();
+    let mut joined = None;
+    for ids in pieces(n) {
+        Snapshot::encode_state_piece(4, &state, ids.clone(), &mut direct);
+        snap.encode_piece(ids, &mut via);
+        assert_eq!(direct, via);
+        joined = joiner.add(&direct).unwrap().map(<[u8]>::to_vec);
+    }
+    assert_eq!(Snapshot::decode(&joined.unwrap()).unwrap(), snap);
+}
+
+/// The raw MCAP messages of a log, and a finalized or unfinished copy of those for which
+/// `keep` says yes (the pieces as written, not joined).
+fn copy_messages(
+    from: &std::path::Path,
+    to: &std::path::Path,
+    finish: bool,
+    keep: impl Fn(usize, &mcap::Message) -> bool,
+) {
+    let bytes = std::fs::read(from).unwrap();
+    let file = std::io::BufWriter::new(std::fs::File::create(to).unwrap());
+    let mut w = mcap::WriteOptions::new()
+        .profile("granlog")
+        .create(file)
+        .unwrap();
+    let mut piece = 0;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let k = if m.channel.topic == "/snapshots" {
+            piece += 1;
+            piece - 1
+        } else {
+            usize::MAX
+        };
+        if keep(k, &m) {
+            w.write(&m).unwrap();
+        }
+    }
+    if finish {
+        w.finish().unwrap();
+    } else {
+        // Every chunk closed, no summary or footer: a file whose writer was killed.
+        w.flush().unwrap();
+        w.into_inner().into_inner().unwrap();
+    }
+}
+
+#[test]
+fn a_snapshot_in_pieces_reads_whole_and_a_missing_piece_is_named() {
+    use granlog::log::snapshot::SNAPSHOT_PIECE;
+    let dir = temp_dir("pieces");
+    let path = dir.join("run.mcap");
+    // Three pieces per snapshot, the last one short.
+    let n = 2 * SNAPSHOT_PIECE + 300;
+    let config = small(n as u64, 0.1, Law::PAPER, 2.0, 41);
+    let produced = record(&path, &config);
+    let mut snapshots = Vec::new();
+    let summary = read_log(&path, |msg| {
+        if msg.topic == Topic::Snapshots {
+            snapshots.push(msg.snapshot().unwrap());
+        }
+        Ok(Flow::Continue)
+    })
+    .unwrap();
+    assert!(summary.complete(), "{summary:?}");
+    assert!(produced.snapshots.len() >= 3);
+    assert_eq!(snapshots, produced.snapshots);
+    assert_eq!(summary.snapshots, snapshots.len() as u64);
+    assert_eq!(summary.messages["/snapshots"], 3 * summary.snapshots);
+    let verified = granlog::replay::verify_log(&path, |_| {}).unwrap();
+    assert!(verified.mismatch.is_none(), "{verified:?}");
+
+    // The middle piece of the second snapshot missing: an error that says where.
+    let gap = dir.join("gap.mcap");
+    copy_messages(&path, &gap, true, |k, _| k != 4);
+    let err = read_log(&gap, |_| Ok(Flow::Continue))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains(&format!(
+            "snapshot 1 ends after {SNAPSHOT_PIECE} of its {n} disks"
+        )),
+        "{err}"
+    );
+    // The last piece of the last snapshot missing from a finalized file: an error too.
+    let last = 3 * produced.snapshots.len() - 1;
+    let short = dir.join("short.mcap");
+    copy_messages(&path, &short, true, |k, _| k != last);
+    let err = read_log(&short, |_| Ok(Flow::Continue))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("ends after"), "{err}");
+    // A run killed while it wrote its last snapshot: the file is read up to it, and its
+    // pieces are named as the damage.
+    let killed = dir.join("killed.mcap");
+    let is_end =
+        |m: &mcap::Message| m.channel.topic == "/run" && m.data.starts_with(b"{\"type\":\"end\"");
+    copy_messages(&path, &killed, false, |k, m| {
+        (k == usize::MAX || k < last) && !is_end(m)
+    });
+    let mut whole = 0;
+    let summary = read_log(&killed, |msg| {
+        whole += (msg.topic == Topic::Snapshots) as usize;
+        Ok(Flow::Continue)
+    })
+    .unwrap();
+    assert_eq!(whole, produced.snapshots.len() - 1);
+    assert!(!summary.complete() && summary.collisions == produced.collisions.len() as u64);
+    assert!(
+        summary
+            .damage
+            .as_deref()
+            .unwrap_or("")
+            .contains("ends after"),
+        "{summary:?}"
+    );
+    // Recovered, its whole snapshots are written in pieces again, and it replays.
+    let recovered = dir.join("recovered.mcap");
+    granlog::log::recover::recover(&killed, &recovered, false).unwrap();
+    let summary = read_log(&recovered, |_| Ok(Flow::Continue)).unwrap();
+    assert!(summary.complete(), "{summary:?}");
+    assert_eq!(summary.snapshots, produced.snapshots.len() as u64 - 1);
+    assert_eq!(summary.messages["/snapshots"], 3 * summary.snapshots);
+    let verified = granlog::replay::verify_log(&recovered, |_| {}).unwrap();
+    assert!(verified.mismatch.is_none(), "{verified:?}");
 }

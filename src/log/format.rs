@@ -1,16 +1,18 @@
-//! The log format (version 2): channel names, embedded schemas, the MCAP writer settings
-//! that make files byte-identical, and the binary column layouts of `/collisions` and
-//! `/snapshots`, encoded and decoded here and nowhere else. Documented in `schemas/`.
+//! The log format (version 3): channel names, embedded schemas, the MCAP writer settings
+//! that make files byte-identical, and the binary column layout of `/collisions`,
+//! encoded and decoded here and nowhere else (`/snapshots`: [`super::snapshot`]).
+//! Documented in `schemas/`.
 //!
-//! Layout 2 of both binary channels stores every column byte-shuffled (all first bytes of
-//! the column, then all second bytes, …), and the collision times as differences of
-//! their bit patterns: exponent and high bytes become runs zstd compresses to almost
-//! nothing, and no bit is lost. Layout 1 (plain columns, format version 1) is still read.
+//! Layout 2 of `/collisions` stores every column byte-shuffled (all first bytes of the
+//! column, then all second bytes, …), and the collision times as differences of their
+//! bit patterns: exponent and high bytes become runs zstd compresses to almost nothing,
+//! and no bit is lost. Layout 1 (plain columns, format version 1) is still read.
+//! Format version 3 changed `/snapshots` only (a snapshot in pieces).
 
-use crate::collision::DiskState;
+pub use super::snapshot::{Snapshot, SnapshotJoiner, SNAPSHOT_PIECE};
 
 /// Version of the whole log format; bumped with any change to a channel.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 
 /// MCAP header profile.
 pub const PROFILE: &str = "granlog";
@@ -24,7 +26,8 @@ pub const LIBRARY: &str = concat!("granlog ", env!("CARGO_PKG_VERSION"));
 pub const ZSTD_LEVEL: u32 = 1;
 /// Collisions per `/collisions` message.
 pub const BATCH_SIZE: usize = 4096;
-/// A chunk is closed after this many `/collisions` messages (and after every snapshot).
+/// A chunk is closed after this many `/collisions` messages (and after every snapshot
+/// piece).
 pub const CHUNK_BATCHES: usize = 8;
 /// … or after this many `/energy` messages.
 pub const CHUNK_OTHERS: usize = 4096;
@@ -60,10 +63,10 @@ pub const COLLISION_SCHEMA: (&str, &str) = (
 );
 /// Schema name and text of `/snapshots`.
 pub const SNAPSHOT_SCHEMA: (&str, &str) = (
-    "granlog.Snapshot.v2",
-    include_str!("../../schemas/granlog.Snapshot.v2.json"),
+    "granlog.Snapshot.v3",
+    include_str!("../../schemas/granlog.Snapshot.v3.json"),
 );
-/// Binary layout version written into every `/collisions` and `/snapshots` message.
+/// Binary layout version written into every `/collisions` message.
 const LAYOUT: u32 = 2;
 
 /// Units of the recorded quantities.
@@ -130,7 +133,6 @@ pub struct BatchHeader {
 }
 
 const COLLISION_HEADER: usize = 16;
-const SNAPSHOT_HEADER: usize = 32;
 
 impl CollisionBatch {
     /// An empty batch with room for `n` records.
@@ -285,203 +287,17 @@ impl CollisionBatch {
     }
 }
 
-/// A decoded `/snapshots` message.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Snapshot {
-    /// Snapshot number within the run.
-    pub index: u64,
-    /// Simulated time.
-    pub time: f64,
-    /// Collisions executed before it.
-    pub collisions: u64,
-    /// x at `time`, wrapped.
-    pub x: Vec<f64>,
-    /// y at `time`, wrapped.
-    pub y: Vec<f64>,
-    /// Velocity x.
-    pub vx: Vec<f64>,
-    /// Velocity y.
-    pub vy: Vec<f64>,
-    /// Reference x (at `t_ref`).
-    pub x_ref: Vec<f64>,
-    /// Reference y.
-    pub y_ref: Vec<f64>,
-    /// Reference times.
-    pub t_ref: Vec<f64>,
-    /// Per-disk collision counts.
-    pub n_coll: Vec<u32>,
-}
-
-impl Snapshot {
-    /// Builds a snapshot from the engine's state view.
-    pub fn from_state(index: u64, s: &crate::observer::StateView) -> Self {
-        Self::from_disks(index, s.now, s.collisions, s.l, &s.disk_states())
-    }
-
-    /// The snapshot at time `time` (after `collisions` collisions) of disks whose
-    /// reference states are `disks`, in a box of side `l`: positions streamed to `time`
-    /// and wrapped, as the engine and the replay both do.
-    pub fn from_disks(index: u64, time: f64, collisions: u64, l: f64, disks: &[DiskState]) -> Self {
-        let bx = crate::geometry::PeriodicBox { l };
-        let col = |f: &dyn Fn(&DiskState) -> f64| -> Vec<f64> { disks.iter().map(f).collect() };
-        let at = |d: &DiskState| d.position_at(time);
-        Snapshot {
-            index,
-            time,
-            collisions,
-            x: col(&|d| bx.wrap(at(d).x)),
-            y: col(&|d| bx.wrap(at(d).y)),
-            vx: col(&|d| d.vx),
-            vy: col(&|d| d.vy),
-            x_ref: col(&|d| d.x),
-            y_ref: col(&|d| d.y),
-            t_ref: col(&|d| d.t),
-            n_coll: disks.iter().map(|d| d.count).collect(),
-        }
-    }
-
-    /// The reference states recorded in the snapshot, by disk id.
-    pub fn disks(&self) -> Vec<DiskState> {
-        (0..self.vx.len())
-            .map(|k| DiskState {
-                x: self.x_ref[k],
-                y: self.y_ref[k],
-                vx: self.vx[k],
-                vy: self.vy[k],
-                t: self.t_ref[k],
-                count: self.n_coll[k],
-            })
-            .collect()
-    }
-
-    /// Encodes the snapshot of `state` into `out` (cleared first) straight from the
-    /// engine's records, byte for byte what `from_state(index, state).encode(out)` gives,
-    /// without the copy (the recorder's way: one buffer of 60 bytes per disk).
-    pub fn encode_state(index: u64, s: &crate::observer::StateView, out: &mut Vec<u8>) {
-        let n = s.len();
-        snapshot_header(out, n, s.collisions, s.now, index);
-        let bx = crate::geometry::PeriodicBox { l: s.l };
-        let at = |k: usize| s.disk(k).position_at(s.now);
-        let start = out.len();
-        out.resize(start + 60 * n, 0);
-        let (x, rest) = out[start..].split_at_mut(8 * n);
-        let (y, rest) = rest.split_at_mut(8 * n);
-        let (vx, rest) = rest.split_at_mut(8 * n);
-        let (vy, rest) = rest.split_at_mut(8 * n);
-        let (x_ref, rest) = rest.split_at_mut(8 * n);
-        let (y_ref, rest) = rest.split_at_mut(8 * n);
-        let (t_ref, count) = rest.split_at_mut(8 * n);
-        // Block by block, all columns of a block at a time: the records are read from
-        // memory once (then from cache), not once per column.
-        for first in (0..n).step_by(SNAPSHOT_BLOCK) {
-            let block = first..(first + SNAPSHOT_BLOCK).min(n);
-            shuffle_into(x, n, block.clone(), |k| bx.wrap(at(k).x).to_le_bytes());
-            shuffle_into(y, n, block.clone(), |k| bx.wrap(at(k).y).to_le_bytes());
-            shuffle_into(vx, n, block.clone(), |k| s.disk(k).vx.to_le_bytes());
-            shuffle_into(vy, n, block.clone(), |k| s.disk(k).vy.to_le_bytes());
-            shuffle_into(x_ref, n, block.clone(), |k| s.disk(k).x.to_le_bytes());
-            shuffle_into(y_ref, n, block.clone(), |k| s.disk(k).y.to_le_bytes());
-            shuffle_into(t_ref, n, block.clone(), |k| s.disk(k).t.to_le_bytes());
-            shuffle_into(count, n, block, |k| s.disk(k).count.to_le_bytes());
-        }
-    }
-
-    /// Encodes into `out` (cleared first), per `schemas/granlog.Snapshot.v2.json`: every
-    /// column byte-shuffled.
-    pub fn encode(&self, out: &mut Vec<u8>) {
-        let n = self.vx.len();
-        snapshot_header(out, n, self.collisions, self.time, self.index);
-        for col in [
-            &self.x,
-            &self.y,
-            &self.vx,
-            &self.vy,
-            &self.x_ref,
-            &self.y_ref,
-            &self.t_ref,
-        ] {
-            put_planes(out, n, |k| col[k].to_le_bytes());
-        }
-        put_planes(out, n, |k| self.n_coll[k].to_le_bytes());
-    }
-
-    /// Decodes a message (layout 1 or 2); `Err` says what is wrong, never panics.
-    pub fn decode(data: &[u8]) -> Result<Self, String> {
-        let mut r = Cursor::new(data);
-        let version = r.u32()?;
-        if version != 1 && version != 2 {
-            return Err(format!(
-                "snapshot layout version {version}, expected 1 or 2"
-            ));
-        }
-        let n = r.u32()? as usize;
-        let collisions = r.u64()?;
-        let time = r.f64()?;
-        let index = r.u64()?;
-        let expected = n
-            .checked_mul(60)
-            .and_then(|b| b.checked_add(SNAPSHOT_HEADER));
-        if Some(data.len()) != expected {
-            return Err(format!(
-                "snapshot of {n} disks is {} bytes, expected {}",
-                data.len(),
-                SNAPSHOT_HEADER as u128 + 60 * n as u128
-            ));
-        }
-        let mut f64s = || -> Result<Vec<f64>, String> {
-            let col = r.take(8 * n)?;
-            Ok(if version == 1 {
-                plain(col).map(f64::from_le_bytes).collect()
-            } else {
-                get_planes(col, n).map(f64::from_le_bytes).collect()
-            })
-        };
-        let (x, y, vx, vy) = (f64s()?, f64s()?, f64s()?, f64s()?);
-        let (x_ref, y_ref, t_ref) = (f64s()?, f64s()?, f64s()?);
-        let col = r.take(4 * n)?;
-        let n_coll = if version == 1 {
-            plain(col).map(u32::from_le_bytes).collect()
-        } else {
-            get_planes(col, n).map(u32::from_le_bytes).collect()
-        };
-        Ok(Snapshot {
-            index,
-            time,
-            collisions,
-            x,
-            y,
-            vx,
-            vy,
-            x_ref,
-            y_ref,
-            t_ref,
-            n_coll,
-        })
-    }
-}
-
-/// Clears `out` and writes a snapshot header, with room for the columns.
-fn snapshot_header(out: &mut Vec<u8>, n: usize, collisions: u64, time: f64, index: u64) {
-    out.clear();
-    out.reserve(SNAPSHOT_HEADER + n * 60);
-    out.extend_from_slice(&LAYOUT.to_le_bytes());
-    out.extend_from_slice(&(n as u32).to_le_bytes());
-    out.extend_from_slice(&collisions.to_le_bytes());
-    out.extend_from_slice(&time.to_le_bytes());
-    out.extend_from_slice(&index.to_le_bytes());
-}
-
 /// Appends `n` values of `W` little-endian bytes each, byte-shuffled: byte 0 of every
 /// value, then byte 1 of every value, and so on.
-fn put_planes<const W: usize>(out: &mut Vec<u8>, n: usize, value: impl Fn(usize) -> [u8; W]) {
+pub(super) fn put_planes<const W: usize>(
+    out: &mut Vec<u8>,
+    n: usize,
+    value: impl Fn(usize) -> [u8; W],
+) {
     let start = out.len();
     out.resize(start + W * n, 0);
     shuffle_into(&mut out[start..], n, 0..n, value);
 }
-
-/// Disks per block of [`Snapshot::encode_state`]: 2048 records are 128 kB, which stay in
-/// cache while the eight columns are filled from them.
-const SNAPSHOT_BLOCK: usize = 2048;
 
 /// Writes values `range` of a byte-shuffled column of `n` values of `W` bytes each
 /// (`planes`, exactly `W · n` bytes): byte p of value k goes to `planes[p · n + k]`.
@@ -500,28 +316,31 @@ fn shuffle_into<const W: usize>(
 }
 
 /// The `n` values of `W` bytes each in byte-shuffled `planes` (exactly `W · n` bytes).
-fn get_planes<const W: usize>(planes: &[u8], n: usize) -> impl Iterator<Item = [u8; W]> + '_ {
+pub(super) fn get_planes<const W: usize>(
+    planes: &[u8],
+    n: usize,
+) -> impl Iterator<Item = [u8; W]> + '_ {
     debug_assert_eq!(planes.len(), W * n);
     (0..n).map(move |k| std::array::from_fn(|p| planes[p * n + k]))
 }
 
 /// The values of `W` bytes each stored one after the other in `col` (layout 1).
-fn plain<const W: usize>(col: &[u8]) -> impl Iterator<Item = [u8; W]> + '_ {
+pub(super) fn plain<const W: usize>(col: &[u8]) -> impl Iterator<Item = [u8; W]> + '_ {
     col.chunks_exact(W).map(|b| b.try_into().unwrap())
 }
 
 /// Bounds-checked little-endian reader.
-struct Cursor<'a> {
+pub(super) struct Cursor<'a> {
     data: &'a [u8],
     at: usize,
 }
 
 impl<'a> Cursor<'a> {
-    fn new(data: &'a [u8]) -> Self {
+    pub(super) fn new(data: &'a [u8]) -> Self {
         Cursor { data, at: 0 }
     }
 
-    fn take(&mut self, k: usize) -> Result<&'a [u8], String> {
+    pub(super) fn take(&mut self, k: usize) -> Result<&'a [u8], String> {
         let end = self.at.checked_add(k).filter(|&e| e <= self.data.len());
         let end = end.ok_or_else(|| format!("message truncated at byte {}", self.data.len()))?;
         let s = &self.data[self.at..end];
@@ -529,15 +348,15 @@ impl<'a> Cursor<'a> {
         Ok(s)
     }
 
-    fn u32(&mut self) -> Result<u32, String> {
+    pub(super) fn u32(&mut self) -> Result<u32, String> {
         Ok(u32::from_le_bytes(self.take(4)?.try_into().unwrap()))
     }
 
-    fn u64(&mut self) -> Result<u64, String> {
+    pub(super) fn u64(&mut self) -> Result<u64, String> {
         Ok(u64::from_le_bytes(self.take(8)?.try_into().unwrap()))
     }
 
-    fn f64(&mut self) -> Result<f64, String> {
+    pub(super) fn f64(&mut self) -> Result<f64, String> {
         Ok(f64::from_le_bytes(self.take(8)?.try_into().unwrap()))
     }
 }
@@ -638,43 +457,6 @@ mod tests {
             }
         );
         assert_eq!(CollisionBatch::peek(&v1).unwrap().span, Some((0.5, 0.75)));
-    }
-
-    #[test]
-    fn snapshot_round_trip() {
-        let n = 3;
-        let col = |s: f64| (0..n).map(|k| s + k as f64).collect::<Vec<_>>();
-        let s = Snapshot {
-            index: 2,
-            time: 1.5,
-            collisions: 77,
-            x: col(0.0),
-            y: col(1.0),
-            vx: col(2.0),
-            vy: col(3.0),
-            x_ref: col(4.0),
-            y_ref: col(5.0),
-            t_ref: col(6.0),
-            n_coll: vec![1, 2, 3],
-        };
-        let mut buf = Vec::new();
-        s.encode(&mut buf);
-        assert_eq!(Snapshot::decode(&buf).unwrap(), s);
-        for cut in 0..buf.len() {
-            assert!(Snapshot::decode(&buf[..cut]).is_err());
-        }
-        // Layout 1: the same header, the columns plain.
-        let mut v1 = buf[..32].to_vec();
-        v1[0] = 1;
-        for col in [&s.x, &s.y, &s.vx, &s.vy, &s.x_ref, &s.y_ref, &s.t_ref] {
-            for v in col.iter() {
-                v1.extend_from_slice(&v.to_le_bytes());
-            }
-        }
-        for c in &s.n_coll {
-            v1.extend_from_slice(&c.to_le_bytes());
-        }
-        assert_eq!(Snapshot::decode(&v1).unwrap(), s);
     }
 
     #[test]

@@ -4,9 +4,10 @@
 pub mod format;
 pub mod reader;
 pub mod recover;
+pub mod snapshot;
 pub mod writer;
 
-pub use format::{CollisionBatch, CollisionRecord, Snapshot};
+pub use format::{CollisionBatch, CollisionRecord, Snapshot, SnapshotJoiner};
 pub use reader::{read_log, read_log_from, Flow, LogMessage, LogSummary, Topic};
 pub use writer::Recorder;
 

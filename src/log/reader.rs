@@ -1,7 +1,8 @@
 //! Reading a log: one streaming pass over the file, in bounded memory (the read buffer
-//! holds one record, and one decompressed chunk at a time: about the size of the largest
-//! chunk or snapshot message, ~60 bytes per disk). A file that was not finished (no
-//! footer, a cut chunk) is read up to the damage, and the summary says so.
+//! holds one record, and one decompressed chunk at a time; a snapshot is joined from its
+//! pieces into one buffer of 60 bytes per disk, handed to the visitor whole). A file that
+//! was not finished (no footer, a cut chunk) is read up to the damage, and the summary
+//! says so.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -70,7 +71,7 @@ impl LogMessage<'_> {
     pub fn collisions(&self) -> std::result::Result<CollisionBatch, String> {
         CollisionBatch::decode(self.data)
     }
-    /// Decodes a `/snapshots` message.
+    /// Decodes a `/snapshots` message (whole: the reader joins the pieces).
     pub fn snapshot(&self) -> std::result::Result<Snapshot, String> {
         Snapshot::decode(self.data)
     }
@@ -174,6 +175,7 @@ pub fn read_log_from(
         ..Default::default()
     };
     let mut topics: BTreeMap<u16, String> = BTreeMap::new();
+    let mut joiner = SnapshotJoiner::default();
     let mut saw_header = false;
     let mut offset = 0u64;
     while let Some(event) = reader.next_event() {
@@ -237,11 +239,20 @@ pub fn read_log_from(
                             None => (t, t),
                             Some((a, b)) => (a.min(t), b.max(t)),
                         });
+                        // A snapshot reaches the visitor whole, once its last piece is in.
+                        let data = match topic {
+                            Topic::Snapshots => match joiner.add(&data) {
+                                Ok(Some(whole)) => whole,
+                                Ok(None) => continue,
+                                Err(m) => return Err(Error::bad_log(path, m)),
+                            },
+                            _ => &data,
+                        };
                         let msg = LogMessage {
                             topic,
                             log_time: header.log_time,
                             publish_time: header.publish_time,
-                            data: &data,
+                            data,
                         };
                         account(&mut summary, &msg).map_err(|m| Error::bad_log(path, m))?;
                         if visit(&msg)? == Flow::Stop {
@@ -256,6 +267,19 @@ pub fn read_log_from(
     }
     if !saw_header {
         return Err(Error::bad_log(path, "empty, or not an MCAP file"));
+    }
+    if let Some((index, joined, total)) = joiner.incomplete() {
+        if !summary.stopped_early {
+            let what = format!("snapshot {index} ends after {joined} of its {total} disks");
+            if summary.finalized && summary.damage.is_none() {
+                return Err(Error::bad_log(path, what));
+            }
+            // A run killed while it wrote a snapshot: the pieces in are of no use.
+            summary.damage = Some(match summary.damage.take() {
+                Some(cut) => format!("{cut}; {what}"),
+                None => what,
+            });
+        }
     }
     if summary.start.is_none() && summary.damage.is_none() && !summary.stopped_early {
         return Err(Error::bad_log(path, "no /run start message"));

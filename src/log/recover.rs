@@ -89,7 +89,9 @@ pub fn recover(input: &Path, output: &Path, force: bool) -> Result<Recovery> {
     let mut last_time = 0.0f64;
     let bad = |m: String| Error::bad_log(input, m);
     let copied = read_log(input, |m: &LogMessage| {
-        copy.message(m)?;
+        if m.topic != Topic::Snapshots {
+            copy.message(m)?;
+        }
         match m.topic {
             Topic::Collisions => {
                 let b = CollisionBatch::decode(m.data).map_err(bad)?;
@@ -107,6 +109,7 @@ pub fn recover(input: &Path, output: &Path, force: bool) -> Result<Recovery> {
             }
             Topic::Snapshots => {
                 let s = m.snapshot().map_err(bad)?;
+                copy.snapshot(&s, m.log_time)?;
                 last_time = last_time.max(s.time);
             }
             Topic::Run => {}

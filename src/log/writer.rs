@@ -1,11 +1,11 @@
 //! The MCAP recorder: an [`Observer`] that writes the run into one `.mcap` file.
 //!
-//! The event loop only fills collision batches and copies snapshots; encoding, zstd
-//! compression and file writes happen on a second thread ([`LogWriter`]), fed through a
+//! The event loop only fills collision batches and encodes snapshots, piece by piece;
+//! collision encoding, zstd compression and file writes happen on a second thread ([`LogWriter`]), fed through a
 //! bounded channel in event order. Every setting that reaches the bytes is fixed
 //! ([`super::format`]): zstd level, one compression thread, the `library` string; message
 //! log times are simulated times; chunks are closed after every [`CHUNK_BATCHES`]
-//! collision batches and after every snapshot, i.e. by simulated events, never by the
+//! collision batches and after every snapshot piece, i.e. by simulated events, never by the
 //! clock. The same config, seed and version therefore give the same file whatever the
 //! thread timing. A killed run loses at most the unclosed chunk and the batches in
 //! flight (see [`MAX_UNCLOSED_COLLISIONS`]).
@@ -28,6 +28,10 @@ use crate::observer::{CollisionEvent, Derived, EnergySample, Observer, RunEnd, S
 /// Batches the channel between the event loop and the writer thread holds.
 const IN_FLIGHT: usize = 4;
 
+/// Bytes the file's write buffer holds: 256 kB, one write to the file per some 14 000
+/// collisions (at 18 bytes each); a larger buffer costs its size in resident memory.
+const WRITE_BUFFER: usize = 256 << 10;
+
 /// Upper bound on the collisions a SIGKILL or crash can cost: the unclosed chunk, the
 /// batches in the channel and the one being filled, and the one being written.
 pub const MAX_UNCLOSED_COLLISIONS: usize = (CHUNK_BATCHES + IN_FLIGHT + 2) * BATCH_SIZE;
@@ -40,8 +44,8 @@ enum Message {
     },
     Collisions(CollisionBatch),
     Sample(EnergySample),
-    /// An encoded snapshot and its time.
-    Snapshot(Vec<u8>, f64),
+    /// A piece of a snapshot, encoded, the snapshot's time, and whether it is the last.
+    Snapshot(Vec<u8>, f64, bool),
     Finish(Box<RunEnd>),
 }
 
@@ -177,9 +181,15 @@ impl Observer for Recorder {
     fn snapshot(&mut self, index: u64, state: &StateView) -> Result<()> {
         // Every collision before the snapshot is in the file before it.
         self.send_batch()?;
-        let mut bytes = Vec::new();
-        Snapshot::encode_state(index, state, &mut bytes);
-        self.send(Message::Snapshot(bytes, state.now))
+        // Piece by piece: the channel's bound holds the recorder to a few pieces in
+        // flight, never a whole encoded snapshot.
+        let ranges: Vec<_> = super::snapshot::pieces(state.len()).collect();
+        for (k, ids) in ranges.iter().enumerate() {
+            let mut bytes = Vec::new();
+            Snapshot::encode_state_piece(index, state, ids.clone(), &mut bytes);
+            self.send(Message::Snapshot(bytes, state.now, k + 1 == ranges.len()))?;
+        }
+        Ok(())
     }
 
     fn finish(&mut self, end: &RunEnd) -> Result<()> {
@@ -212,7 +222,7 @@ impl LogCopy {
         result.map_err(|e| self.w.mcap_err(e))
     }
 
-    /// Copies one message.
+    /// Copies one message verbatim (a snapshot: see [`LogCopy::snapshot`]).
     pub fn message(&mut self, m: &LogMessage) -> Result<()> {
         let channel = match m.topic {
             Topic::Run => self.w.channels.run,
@@ -222,6 +232,18 @@ impl LogCopy {
         };
         self.w.write(channel, m.log_time, m.publish_time, m.data)?;
         self.w.after(m.topic)
+    }
+
+    /// Writes a snapshot (as the reader gives it: whole) in pieces, as the recorder does.
+    pub fn snapshot(&mut self, snap: &Snapshot, log_time: u64) -> Result<()> {
+        let mut bytes = Vec::new();
+        for ids in super::snapshot::pieces(snap.len()) {
+            snap.encode_piece(ids, &mut bytes);
+            self.w
+                .write(self.w.channels.snapshots, log_time, log_time, &bytes)?;
+            self.w.after(Topic::Snapshots)?;
+        }
+        Ok(())
     }
 
     /// Writes `end` as the `/run` end message (if given) and finalizes the file.
@@ -299,7 +321,7 @@ impl LogWriter {
             .compression_threads(0)
             // Chunks are closed by the writer itself, by events (see `serve`).
             .chunk_size(None)
-            .create(BufWriter::with_capacity(1 << 20, file))
+            .create(BufWriter::with_capacity(WRITE_BUFFER, file))
             .map_err(mcap_err)?;
         let none = BTreeMap::new();
         let mut channel = |schema: (&str, &str), schema_encoding, topic, encoding| {
@@ -356,16 +378,18 @@ impl LogWriter {
                     self.write_json(self.channels.energy, s.t, &s)?;
                     self.after(Topic::Energy)?;
                 }
-                Message::Snapshot(bytes, time) => {
+                Message::Snapshot(bytes, time, last) => {
                     let t = log_time(time);
                     self.write(self.channels.snapshots, t, t, &bytes)?;
                     drop(bytes);
                     self.after(Topic::Snapshots)?;
-                    // What is recorded so far survives a kill; on the disk too.
-                    self.file.sync_data().map_err(|error| Error::Io {
-                        path: self.path.clone(),
-                        error,
-                    })?;
+                    if last {
+                        // What is recorded so far survives a kill; on the disk too.
+                        self.file.sync_data().map_err(|error| Error::Io {
+                            path: self.path.clone(),
+                            error,
+                        })?;
+                    }
                 }
                 Message::Finish(end) => return self.finish(&end),
             }
@@ -415,7 +439,7 @@ impl LogWriter {
 
     /// After a message of `topic`: closes the chunk when the rules say so — every
     /// [`CHUNK_BATCHES`] collision batches, every [`CHUNK_OTHERS`] energy samples (a run
-    /// with few collisions still closes chunks), after every snapshot. Events, not the
+    /// with few collisions still closes chunks), after every snapshot piece. Events, not the
     /// clock, decide, so the bytes stay the same from run to run.
     fn after(&mut self, topic: Topic) -> Result<()> {
         let due = match topic {

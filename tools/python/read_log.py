@@ -44,6 +44,7 @@ def decode_columns(layout, data):
 
 def main(path):
     collisions, batches, energy, snapshots, run = 0, 0, [], [], {}
+    piece = None
     losses = 0.0
     with open(path, "rb") as f:
         for schema, channel, message in make_reader(f).iter_messages():
@@ -60,7 +61,17 @@ def main(path):
                 losses += float(np.sum(0.25 * (1 - c["eps"] ** 2) * c["g"] ** 2))
             elif channel.topic == "/snapshots":
                 head, c = decode_columns(json.loads(schema.data), message.data)
-                snapshots.append((head["time"], head["collisions"], c))
+                # Layout 3 writes a snapshot in pieces of consecutive disks, in order.
+                first, total = head.get("first", 0), head.get("total", head["count"])
+                if first == 0:
+                    piece = (head["time"], head["collisions"], head["index"], [c])
+                else:
+                    assert piece[:3] == (head["time"], head["collisions"], head["index"]) \
+                        and sum(len(p["vx"]) for p in piece[3]) == first, "snapshot pieces out of order"
+                    piece[3].append(c)
+                if first + head["count"] == total:
+                    cols = {k: np.concatenate([p[k] for p in piece[3]]) for k in c}
+                    snapshots.append((head["time"], head["collisions"], cols))
 
     config = run["start"]["config"]
     n, mass = config["n"], config["mass"]
