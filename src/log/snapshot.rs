@@ -5,7 +5,7 @@
 //! *pieces*, of at most [`SNAPSHOT_PIECE`] disks each (ids `first .. first + count` of
 //! `total`), every column of a piece byte-shuffled as in layout 2. The recorder so never
 //! holds a whole encoded snapshot (60 bytes per disk: 60 MB at N = 10⁶) beside the
-//! engine, only a few pieces of 240 kB in flight. Readers get whole snapshots:
+//! engine, only a few pieces of 120 kB in flight. Readers get whole snapshots:
 //! [`SnapshotJoiner`] joins the pieces back into one layout-3 message of all the disks,
 //! which [`Snapshot::decode`] reads like a layout-1 or -2 message (whole by itself).
 
@@ -14,9 +14,10 @@ use std::ops::Range;
 use super::format::{get_planes, plain, put_planes, Cursor};
 use crate::collision::DiskState;
 
-/// Disks per `/snapshots` message: 4096 are 240 kB encoded, and their rows (256 kB) stay
-/// in cache while the encoder fills the eight columns from them.
-pub const SNAPSHOT_PIECE: usize = 4096;
+/// Disks per `/snapshots` message: 2048 are 120 kB encoded, and their rows (128 kB) stay
+/// in cache while the encoder fills the eight columns from them. (4096 held 2.3 MB more
+/// at the peak of a recorded N = 10⁵ run, for 0.1 % fewer bytes in its log.)
+pub const SNAPSHOT_PIECE: usize = 2048;
 
 /// Layout version written into every `/snapshots` message.
 const LAYOUT: u32 = 3;
@@ -520,7 +521,10 @@ mod tests {
         let mut joiner = SnapshotJoiner::default();
         joiner.add(&encoded[0]).unwrap();
         let err = joiner.add(&encoded[2]).unwrap_err();
-        assert!(err.contains("ends after 4096"), "{err}");
+        assert!(
+            err.contains(&format!("ends after {SNAPSHOT_PIECE} ")),
+            "{err}"
+        );
         // Not starting at disk 0.
         let mut joiner = SnapshotJoiner::default();
         assert!(joiner.add(&encoded[1]).is_err());

@@ -1,14 +1,15 @@
 //! The MCAP recorder: an [`Observer`] that writes the run into one `.mcap` file.
 //!
 //! The event loop only fills collision batches and encodes snapshots, piece by piece;
-//! collision encoding, zstd compression and file writes happen on a second thread ([`LogWriter`]), fed through a
-//! bounded channel in event order. Every setting that reaches the bytes is fixed
-//! ([`super::format`]): zstd level, one compression thread, the `library` string; message
-//! log times are simulated times; chunks are closed after every [`CHUNK_BATCHES`]
-//! collision batches and after every snapshot piece, i.e. by simulated events, never by the
-//! clock. The same config, seed and version therefore give the same file whatever the
-//! thread timing. A killed run loses at most the unclosed chunk and the batches in
-//! flight (see [`MAX_UNCLOSED_COLLISIONS`]).
+//! collision encoding, zstd compression and file writes happen on a second thread
+//! ([`LogWriter`]), fed through a bounded channel in event order. Every setting that
+//! reaches the bytes is fixed ([`super::format`]): zstd level, one compression thread,
+//! the `library` string; message log times are simulated times; chunks are closed after
+//! every [`CHUNK_BATCHES`] collision batches and after every snapshot piece, i.e. by
+//! simulated events, never by the clock. The same config, seed and version therefore
+//! give the same file whatever the thread timing. A killed run loses at most the
+//! unclosed chunk and the batches in flight (see [`MAX_UNCLOSED_COLLISIONS`]), and a
+//! snapshot it was writing.
 
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};

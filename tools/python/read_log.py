@@ -66,7 +66,8 @@ def main(path):
                 if first == 0:
                     piece = (head["time"], head["collisions"], head["index"], [c])
                 else:
-                    assert piece[:3] == (head["time"], head["collisions"], head["index"]) \
+                    assert piece is not None \
+                        and piece[:3] == (head["time"], head["collisions"], head["index"]) \
                         and sum(len(p["vx"]) for p in piece[3]) == first, "snapshot pieces out of order"
                     piece[3].append(c)
                 if first + head["count"] == total:
