@@ -26,8 +26,7 @@ pub const LIBRARY: &str = concat!("granlog ", env!("CARGO_PKG_VERSION"));
 pub const ZSTD_LEVEL: u32 = 1;
 /// Collisions per `/collisions` message.
 pub const BATCH_SIZE: usize = 4096;
-/// A chunk is closed after this many `/collisions` messages (and after every snapshot
-/// piece).
+/// A chunk is closed after this many `/collisions` messages (and after every snapshot).
 pub const CHUNK_BATCHES: usize = 8;
 /// … or after this many `/energy` messages.
 pub const CHUNK_OTHERS: usize = 4096;

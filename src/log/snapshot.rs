@@ -14,9 +14,9 @@ use std::ops::Range;
 use super::format::{get_planes, plain, put_planes, Cursor};
 use crate::collision::DiskState;
 
-/// Disks per `/snapshots` message: 2048 are 120 kB encoded, and their rows (128 kB) stay
-/// in cache while the encoder fills the eight columns from them. (4096 held 2.3 MB more
-/// at the peak of a recorded N = 10⁵ run, for 0.1 % fewer bytes in its log.)
+/// Disks per `/snapshots` message: 2048 are 120 kB encoded, and their records (128 kB)
+/// stay in cache while the encoder fills the eight columns from them. (4096 held 2.3 MB
+/// more at the peak of a recorded N = 10⁵ run, for 0.1 % fewer bytes in its log.)
 pub const SNAPSHOT_PIECE: usize = 2048;
 
 /// Layout version written into every `/snapshots` message.
@@ -142,11 +142,11 @@ fn encode_piece(out: &mut Vec<u8>, head: Head, ids: Range<usize>, row: impl Fn(u
     out.extend_from_slice(&head.index.to_le_bytes());
     out.extend_from_slice(&(head.total as u32).to_le_bytes());
     out.extend_from_slice(&(first as u32).to_le_bytes());
-    let rows: Vec<Row> = ids.map(row).collect();
+    // Column by column; the piece's records (128 kB) stay in cache across the eight.
     for c in 0..7 {
-        put_planes(out, count, |k| rows[k].0[c].to_le_bytes());
+        put_planes(out, count, |k| row(first + k).0[c].to_le_bytes());
     }
-    put_planes(out, count, |k| rows[k].1.to_le_bytes());
+    put_planes(out, count, |k| row(first + k).1.to_le_bytes());
 }
 
 /// The id ranges of the pieces of a snapshot of `total` disks.

@@ -5,10 +5,10 @@
 //! ([`LogWriter`]), fed through a bounded channel in event order. Every setting that
 //! reaches the bytes is fixed ([`super::format`]): zstd level, one compression thread,
 //! the `library` string; message log times are simulated times; chunks are closed after
-//! every [`CHUNK_BATCHES`] collision batches and after every snapshot piece, i.e. by
-//! simulated events, never by the clock. The same config, seed and version therefore
-//! give the same file whatever the thread timing. A killed run loses at most the
-//! unclosed chunk and the batches in flight (see [`MAX_UNCLOSED_COLLISIONS`]), and a
+//! every [`CHUNK_BATCHES`] collision batches and after every snapshot (its last piece),
+//! i.e. by simulated events, never by the clock. The same config, seed and version
+//! therefore give the same file whatever the thread timing. A killed run loses at most
+//! the unclosed chunk and the batches in flight (see [`MAX_UNCLOSED_COLLISIONS`]), and a
 //! snapshot it was writing.
 
 use std::collections::BTreeMap;
@@ -57,6 +57,8 @@ pub struct Recorder {
     to_writer: Option<SyncSender<Message>>,
     /// Emptied batches coming back for reuse.
     free: Receiver<CollisionBatch>,
+    /// Snapshot pieces' buffers coming back for reuse.
+    free_pieces: Receiver<Vec<u8>>,
     thread: Option<JoinHandle<Result<()>>>,
     batch: CollisionBatch,
     collisions: u64,
@@ -69,9 +71,10 @@ impl Recorder {
         let writer = LogWriter::create(path, force)?;
         let (to_writer, from_recorder) = sync_channel(IN_FLIGHT);
         let (give_back, free) = sync_channel(IN_FLIGHT + 2);
+        let (give_back_piece, free_pieces) = sync_channel(IN_FLIGHT + 2);
         let thread = std::thread::Builder::new()
             .name("granlog-writer".into())
-            .spawn(move || writer.serve(from_recorder, give_back))
+            .spawn(move || writer.serve(from_recorder, give_back, give_back_piece))
             .map_err(|error| Error::Io {
                 path: path.to_path_buf(),
                 error,
@@ -80,6 +83,7 @@ impl Recorder {
             path: path.to_path_buf(),
             to_writer: Some(to_writer),
             free,
+            free_pieces,
             thread: Some(thread),
             batch: CollisionBatch::with_capacity(BATCH_SIZE),
             collisions: 0,
@@ -186,7 +190,7 @@ impl Observer for Recorder {
         // flight, never a whole encoded snapshot.
         let ranges: Vec<_> = super::snapshot::pieces(state.len()).collect();
         for (k, ids) in ranges.iter().enumerate() {
-            let mut bytes = Vec::new();
+            let mut bytes = self.free_pieces.try_recv().unwrap_or_default();
             Snapshot::encode_state_piece(index, state, ids.clone(), &mut bytes);
             self.send(Message::Snapshot(bytes, state.now, k + 1 == ranges.len()))?;
         }
@@ -242,9 +246,8 @@ impl LogCopy {
             snap.encode_piece(ids, &mut bytes);
             self.w
                 .write(self.w.channels.snapshots, log_time, log_time, &bytes)?;
-            self.w.after(Topic::Snapshots)?;
         }
-        Ok(())
+        self.w.after(Topic::Snapshots)
     }
 
     /// Writes `end` as the `/run` end message (if given) and finalizes the file.
@@ -361,11 +364,13 @@ impl LogWriter {
 
     /// Writes the messages in the order they come until `Finish`, or until the
     /// recorder is dropped (then the open chunk is closed and the file left unfinalized).
-    /// Emptied batches go back through `give_back`. The first error ends the thread.
+    /// Emptied batches and snapshot pieces go back through `give_back` and
+    /// `give_back_piece`. The first error ends the thread.
     fn serve(
         mut self,
         messages: Receiver<Message>,
         give_back: SyncSender<CollisionBatch>,
+        give_back_piece: SyncSender<Vec<u8>>,
     ) -> Result<()> {
         for message in messages {
             match message {
@@ -382,9 +387,9 @@ impl LogWriter {
                 Message::Snapshot(bytes, time, last) => {
                     let t = log_time(time);
                     self.write(self.channels.snapshots, t, t, &bytes)?;
-                    drop(bytes);
-                    self.after(Topic::Snapshots)?;
+                    let _ = give_back_piece.try_send(bytes);
                     if last {
+                        self.after(Topic::Snapshots)?;
                         // What is recorded so far survives a kill; on the disk too.
                         self.file.sync_data().map_err(|error| Error::Io {
                             path: self.path.clone(),
@@ -440,7 +445,7 @@ impl LogWriter {
 
     /// After a message of `topic`: closes the chunk when the rules say so — every
     /// [`CHUNK_BATCHES`] collision batches, every [`CHUNK_OTHERS`] energy samples (a run
-    /// with few collisions still closes chunks), after every snapshot piece. Events, not the
+    /// with few collisions still closes chunks), after every snapshot. Events, not the
     /// clock, decide, so the bytes stay the same from run to run.
     fn after(&mut self, topic: Topic) -> Result<()> {
         let due = match topic {
