@@ -15,8 +15,9 @@ use super::format::{get_planes, plain, put_planes, Cursor};
 use crate::collision::DiskState;
 
 /// Disks per `/snapshots` message: 2048 are 120 kB encoded, and their records (128 kB)
-/// stay in cache while the encoder fills the eight columns from them. (4096 held 2.3 MB
-/// more at the peak of a recorded N = 10⁵ run, for 0.1 % fewer bytes in its log.)
+/// stay in cache while the encoder fills the eight columns from them. (4096 held 0.5 MiB
+/// more at the peak of a recorded N = 10⁵ run, 19 204 against 18 740 KiB, for a log
+/// 0.1 % smaller.)
 pub const SNAPSHOT_PIECE: usize = 2048;
 
 /// Layout version written into every `/snapshots` message.
