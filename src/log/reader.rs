@@ -175,7 +175,7 @@ pub fn read_log_from(
         ..Default::default()
     };
     let mut topics: BTreeMap<u16, String> = BTreeMap::new();
-    let mut joiner = SnapshotJoiner::default();
+    let mut joiner = SnapshotJoiner::with_limit(record_limit(bytes));
     let mut saw_header = false;
     let mut offset = 0u64;
     while let Some(event) = reader.next_event() {

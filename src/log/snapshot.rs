@@ -330,14 +330,32 @@ impl Snapshot {
 }
 
 /// Joins the pieces of each snapshot, given in order, into one message of all its disks.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct SnapshotJoiner {
     /// The snapshot being joined and the next disk it expects.
     open: Option<(Head, usize)>,
     whole: Vec<u8>,
+    /// Largest joined message accepted, in bytes.
+    limit: usize,
+}
+
+impl Default for SnapshotJoiner {
+    fn default() -> Self {
+        Self::with_limit(usize::MAX)
+    }
 }
 
 impl SnapshotJoiner {
+    /// A joiner that refuses snapshots whose joined message would exceed `limit` bytes (a
+    /// damaged `total` must not make a reader allocate gigabytes for a small file).
+    pub fn with_limit(limit: usize) -> Self {
+        SnapshotJoiner {
+            open: None,
+            whole: Vec::new(),
+            limit,
+        }
+    }
+
     /// Takes the next `/snapshots` message: the whole snapshot once its last piece is in
     /// (a layout-1 or -2 message, or a piece of all the disks, at once), `None` while
     /// pieces are missing. Pieces out of order, or of two snapshots interleaved, are an
@@ -368,6 +386,13 @@ impl SnapshotJoiner {
             ));
         } else {
             let head = piece.head;
+            let bytes = HEADER as u128 + (DISK_BYTES * head.total) as u128;
+            if bytes > self.limit as u128 {
+                return Err(format!(
+                    "snapshot {} of {} disks: {bytes} bytes joined, more than this file can hold",
+                    head.index, head.total
+                ));
+            }
             // The joined message: this piece's header, as a piece of all the disks.
             self.whole.clear();
             self.whole.extend_from_slice(&data[..HEADER]);
@@ -537,6 +562,11 @@ mod tests {
         let mut joiner = SnapshotJoiner::default();
         joiner.add(&encoded[0]).unwrap();
         assert!(joiner.add(&next).is_err());
+        // A damaged total: refused before anything is allocated for it.
+        let mut huge = encoded[0].clone();
+        huge[32..36].copy_from_slice(&u32::MAX.to_le_bytes());
+        let err = SnapshotJoiner::with_limit(1 << 26).add(&huge).unwrap_err();
+        assert!(err.contains("more than this file can hold"), "{err}");
         // A piece beyond the total.
         let mut bad = encoded[2].clone();
         bad[36..40].copy_from_slice(&(n as u32).to_le_bytes());
