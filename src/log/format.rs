@@ -300,7 +300,7 @@ pub(super) fn put_planes<const W: usize>(
 
 /// Writes values `range` of a byte-shuffled column of `n` values of `W` bytes each
 /// (`planes`, exactly `W · n` bytes): byte p of value k goes to `planes[p · n + k]`.
-fn shuffle_into<const W: usize>(
+pub(super) fn shuffle_into<const W: usize>(
     planes: &mut [u8],
     n: usize,
     range: std::ops::Range<usize>,

@@ -11,11 +11,11 @@
 
 use std::ops::Range;
 
-use super::format::{get_planes, plain, put_planes, Cursor};
+use super::format::{get_planes, plain, shuffle_into, Cursor};
 use crate::collision::DiskState;
 
-/// Disks per `/snapshots` message: 2048 are 120 kB encoded, and their records (128 kB)
-/// stay in cache while the encoder fills the eight columns from them. (4096 held 0.5 MiB
+/// Disks per `/snapshots` message: 2048 are 120 kB encoded, written into the channel to
+/// the writer a few at a time. (4096 held 0.5 MiB
 /// more at the peak of a recorded N = 10⁵ run, 19 204 against 18 740 KiB, for a log
 /// 0.1 % smaller.)
 pub const SNAPSHOT_PIECE: usize = 2048;
@@ -59,7 +59,12 @@ pub struct Snapshot {
 }
 
 /// One disk's row of a snapshot: the seven f64 columns in order, and its count.
+#[derive(Clone, Copy)]
 struct Row([f64; 7], u32);
+
+/// Rows the encoder computes at a time (16 kB on the stack), before it writes them into
+/// the eight columns: each row once, its records read once.
+const ROW_BLOCK: usize = 256;
 
 /// The header fields every piece of one snapshot shares.
 #[derive(Debug, Clone, Copy)]
@@ -143,11 +148,22 @@ fn encode_piece(out: &mut Vec<u8>, head: Head, ids: Range<usize>, row: impl Fn(u
     out.extend_from_slice(&head.index.to_le_bytes());
     out.extend_from_slice(&(head.total as u32).to_le_bytes());
     out.extend_from_slice(&(first as u32).to_le_bytes());
-    // Column by column; the piece's records (128 kB) stay in cache across the eight.
-    for c in 0..7 {
-        put_planes(out, count, |k| row(first + k).0[c].to_le_bytes());
+    let start = out.len();
+    out.resize(start + DISK_BYTES * count, 0);
+    let (f64s, counts) = out[start..].split_at_mut(7 * 8 * count);
+    let mut rows = [Row([0.0; 7], 0); ROW_BLOCK];
+    for b in (0..count).step_by(ROW_BLOCK) {
+        let block = b..(b + ROW_BLOCK).min(count);
+        for k in block.clone() {
+            rows[k - b] = row(first + k);
+        }
+        for (c, planes) in f64s.chunks_exact_mut(8 * count).enumerate() {
+            shuffle_into(planes, count, block.clone(), |k| {
+                rows[k - b].0[c].to_le_bytes()
+            });
+        }
+        shuffle_into(counts, count, block, |k| rows[k - b].1.to_le_bytes());
     }
-    put_planes(out, count, |k| row(first + k).1.to_le_bytes());
 }
 
 /// The id ranges of the pieces of a snapshot of `total` disks.
@@ -430,6 +446,7 @@ impl SnapshotJoiner {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::log::format::put_planes;
 
     fn sample(n: usize) -> Snapshot {
         let col = |s: f64| (0..n).map(|k| s + k as f64 * 0.25).collect::<Vec<_>>();
@@ -454,6 +471,7 @@ mod tests {
         let mut buf = Vec::new();
         s.encode(&mut buf);
         assert_eq!(buf.len(), 40 + 3 * 60);
+        assert_eq!(WIDTHS.iter().sum::<usize>(), DISK_BYTES);
         assert_eq!(Snapshot::decode(&buf).unwrap(), s);
         for cut in 0..buf.len() {
             assert!(Snapshot::decode(&buf[..cut]).is_err());
