@@ -79,7 +79,8 @@ pub struct DiffReport {
     pub b: PathBuf,
     /// Metadata keys (flattened, e.g. `config.seed`) whose values differ: key, A, B.
     pub metadata: Vec<(String, String, String)>,
-    /// Channels present in only one log, or with different message counts: topic, A, B.
+    /// Channels present in only one log, or with different message counts (for
+    /// `/snapshots`, numbers of snapshots, whatever their pieces): topic, A, B.
     pub channels: Vec<(String, u64, u64)>,
     /// Collision records in A and in B.
     pub collisions: (u64, u64),
@@ -369,10 +370,16 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
         .chain(summary_b.messages.keys())
         .collect();
     for t in topics {
-        let (x, y) = (
-            summary_a.messages.get(t).copied().unwrap_or(0),
-            summary_b.messages.get(t).copied().unwrap_or(0),
-        );
+        // Snapshots by count, not by their messages: how many pieces a snapshot is
+        // written in (one in format 2, N / 2048 in format 3) is not a difference.
+        let (x, y) = if t == crate::log::format::TOPIC_SNAPSHOTS {
+            (summary_a.snapshots, summary_b.snapshots)
+        } else {
+            (
+                summary_a.messages.get(t).copied().unwrap_or(0),
+                summary_b.messages.get(t).copied().unwrap_or(0),
+            )
+        };
         if x != y {
             report.channels.push((t.clone(), x, y));
         }

@@ -222,6 +222,38 @@ fn a_snapshot_in_pieces_reads_whole_and_a_missing_piece_is_named() {
     let verified = granlog::replay::verify_log(&path, |_| {}).unwrap();
     assert!(verified.mismatch.is_none(), "{verified:?}");
 
+    // The same log with each snapshot in one message (as format 2 wrote it) is the same
+    // recording to `granlog diff`, though its /snapshots channel has a third of the messages.
+    let joined = dir.join("joined.mcap");
+    {
+        let bytes = std::fs::read(&path).unwrap();
+        let file = std::io::BufWriter::new(std::fs::File::create(&joined).unwrap());
+        let mut w = mcap::WriteOptions::new()
+            .profile("granlog")
+            .create(file)
+            .unwrap();
+        let mut joiner = granlog::log::SnapshotJoiner::default();
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let mut m = m.unwrap();
+            if m.channel.topic == "/snapshots" {
+                let Some(whole) = joiner.add(&m.data).unwrap() else {
+                    continue;
+                };
+                m.data = std::borrow::Cow::Owned(whole.to_vec());
+            }
+            w.write(&m).unwrap();
+        }
+        w.finish().unwrap();
+    }
+    let report =
+        granlog::diff::diff_logs(&path, &joined, &granlog::diff::DiffOptions::default()).unwrap();
+    assert!(report.equal(), "{report:#?}");
+    let messages = |p: &std::path::Path| read_log(p, |_| Ok(Flow::Continue)).unwrap().messages;
+    assert_eq!(
+        3 * messages(&joined)["/snapshots"],
+        messages(&path)["/snapshots"]
+    );
+
     // The middle piece of the second snapshot missing: an error that says where.
     let gap = dir.join("gap.mcap");
     copy_messages(&path, &gap, true, |k, _| k != 4);
