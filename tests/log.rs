@@ -2,7 +2,7 @@
 
 mod common;
 
-use common::{record, small, temp_dir};
+use common::{copy_log, record, small, temp_dir};
 use granlog::log::{read_log, CollisionRecord, Flow, Topic};
 use granlog::restitution::Law;
 
@@ -161,40 +161,24 @@ fn snapshots_encoded_from_the_engine_equal_the_decoded_form() {
     assert_eq!(Snapshot::decode(&joined.unwrap()).unwrap(), snap);
 }
 
-/// The raw MCAP messages of a log, and a finalized or unfinished copy of those for which
-/// `keep` says yes (the pieces as written, not joined).
+/// Copies a log as `copy_log` does, the `/snapshots` messages numbered in file order
+/// (other messages: `usize::MAX`) for `keep` to choose from.
 fn copy_messages(
     from: &std::path::Path,
     to: &std::path::Path,
     finish: bool,
     keep: impl Fn(usize, &mcap::Message) -> bool,
 ) {
-    let bytes = std::fs::read(from).unwrap();
-    let file = std::io::BufWriter::new(std::fs::File::create(to).unwrap());
-    let mut w = mcap::WriteOptions::new()
-        .profile("granlog")
-        .create(file)
-        .unwrap();
     let mut piece = 0;
-    for m in mcap::MessageStream::new(&bytes).unwrap() {
-        let m = m.unwrap();
+    copy_log(from, to, finish, |m| {
         let k = if m.channel.topic == "/snapshots" {
             piece += 1;
             piece - 1
         } else {
             usize::MAX
         };
-        if keep(k, &m) {
-            w.write(&m).unwrap();
-        }
-    }
-    if finish {
-        w.finish().unwrap();
-    } else {
-        // Every chunk closed, no summary or footer: a file whose writer was killed.
-        w.flush().unwrap();
-        w.into_inner().into_inner().unwrap();
-    }
+        keep(k, m).then(|| m.data.to_vec())
+    });
 }
 
 #[test]
@@ -225,26 +209,14 @@ fn a_snapshot_in_pieces_reads_whole_and_a_missing_piece_is_named() {
     // The same log with each snapshot in one message (as format 2 wrote it) is the same
     // recording to `granlog diff`, though its /snapshots channel has a third of the messages.
     let joined = dir.join("joined.mcap");
-    {
-        let bytes = std::fs::read(&path).unwrap();
-        let file = std::io::BufWriter::new(std::fs::File::create(&joined).unwrap());
-        let mut w = mcap::WriteOptions::new()
-            .profile("granlog")
-            .create(file)
-            .unwrap();
-        let mut joiner = granlog::log::SnapshotJoiner::default();
-        for m in mcap::MessageStream::new(&bytes).unwrap() {
-            let mut m = m.unwrap();
-            if m.channel.topic == "/snapshots" {
-                let Some(whole) = joiner.add(&m.data).unwrap() else {
-                    continue;
-                };
-                m.data = std::borrow::Cow::Owned(whole.to_vec());
-            }
-            w.write(&m).unwrap();
+    let mut joiner = granlog::log::SnapshotJoiner::default();
+    copy_log(&path, &joined, true, |m| {
+        if m.channel.topic == "/snapshots" {
+            joiner.add(&m.data).unwrap().map(<[u8]>::to_vec)
+        } else {
+            Some(m.data.to_vec())
         }
-        w.finish().unwrap();
-    }
+    });
     let report =
         granlog::diff::diff_logs(&path, &joined, &granlog::diff::DiffOptions::default()).unwrap();
     assert!(report.equal(), "{report:#?}");

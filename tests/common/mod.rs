@@ -139,6 +139,23 @@ pub fn rewrite_messages(
     dst: &std::path::Path,
     mut edit: impl FnMut(&str, &mut Vec<u8>),
 ) {
+    copy_log(src, dst, true, |m| {
+        let mut data = m.data.to_vec();
+        edit(&m.channel.topic, &mut data);
+        Some(data)
+    });
+}
+
+/// Copies the MCAP log `src` to `dst` message by message (as written: a snapshot's pieces
+/// one by one), each as `each` gives its bytes, or left out where it gives `None`; then
+/// finalizes the copy, or (`finish` false) only closes its chunks, leaving a file without
+/// summary or footer, as a killed writer leaves it.
+pub fn copy_log(
+    src: &std::path::Path,
+    dst: &std::path::Path,
+    finish: bool,
+    mut each: impl FnMut(&mcap::Message) -> Option<Vec<u8>>,
+) {
     let bytes = std::fs::read(src).unwrap();
     let file = std::io::BufWriter::new(std::fs::File::create(dst).unwrap());
     let mut w = mcap::WriteOptions::new()
@@ -147,12 +164,17 @@ pub fn rewrite_messages(
         .unwrap();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let mut m = m.unwrap();
-        let mut data = m.data.to_vec();
-        edit(&m.channel.topic, &mut data);
-        m.data = std::borrow::Cow::Owned(data);
-        w.write(&m).unwrap();
+        if let Some(data) = each(&m) {
+            m.data = std::borrow::Cow::Owned(data);
+            w.write(&m).unwrap();
+        }
     }
-    w.finish().unwrap();
+    if finish {
+        w.finish().unwrap();
+    } else {
+        w.flush().unwrap();
+        w.into_inner().into_inner().unwrap();
+    }
 }
 
 /// Starts a run that would go on for ever (`granlog run` of `n` disks to 10⁷ collisions
