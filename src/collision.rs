@@ -222,6 +222,21 @@ pub fn pair_contact_times2(
             return t;
         }
     }
+    scalar_contact_times2(a, b, bx, sigma2, now)
+}
+
+/// The scalar path of [`pair_contact_times2`], kept out of line: the two-lane path then
+/// has the registers to itself (inlined, this path's live values made the pair loop
+/// spill to the stack on every iteration).
+#[cold]
+#[inline(never)]
+fn scalar_contact_times2(
+    a: &DiskState,
+    b: [&DiskState; 2],
+    bx: &PeriodicBox,
+    sigma2: f64,
+    now: f64,
+) -> [f64; 2] {
     [
         pair_contact_time(a, b[0], bx, sigma2, now),
         pair_contact_time(a, b[1], bx, sigma2, now),

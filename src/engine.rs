@@ -7,8 +7,9 @@
 //! holding their members' ids. So an event touches the disk's line, the lines of the
 //! cells it scans (three rows of three adjacent cells), one line per neighbour, and a
 //! queue path; the loads it can foresee (the queue lines of its final reschedule, the
-//! neighbours' records, and the record and crossing cells of the disk whose event
-//! probably comes next, the queue's runner-up) are requested early so that they overlap.
+//! neighbours' records, and the record, cell coordinates and crossing step of the disk
+//! whose event probably comes next, the queue's runner-up) are requested early so that
+//! they overlap.
 //! Disks are streamed lazily: nothing moves between events, positions are computed on
 //! demand with [`fly`].
 //! Cell crossings only change the cell a disk is filed in, never its reference state, so
@@ -75,10 +76,16 @@ pub fn cell_target(eta: f64, sigma: f64) -> f64 {
 }
 
 /// Smallest system whose events also request the lines of the event that probably comes
-/// next (the queue's runner-up). Below, the state stays in cache and the requests are
-/// pure cost. Measured (interleaved, M collisions/s, without → with): N = 10⁴
-/// 1.15 → 1.08, N = 10⁵ 0.89 → 0.89, N = 10⁶ 0.342 → 0.383, N = 3·10⁶ 0.290 → 0.309.
-pub const LOOK_AHEAD_MIN_DISKS: usize = 200_000;
+/// next (the queue's runner-up): its cell coordinates, crossing step and record, by
+/// address alone. Below, the state stays in the 2 MB L2 cache and the requests are pure
+/// cost. Measured (interleaved, unrecorded, median ratio with / without): N = 10⁴ ×0.96,
+/// 3·10⁴ ×0.98, 5·10⁴ ×1.025, 10⁵ ×1.07 and ×1.04 (8 and 6 pairs). Requesting the
+/// runner-up's crossing cells as well (which waits for its coordinates to compute their
+/// addresses; the rule until this one, from N = 2·10⁵) did no better at N = 10⁶ (×0.98
+/// against this, 4 pairs) or 3·10⁶ (×0.98); its queue lines as well: ×0.99 at 10⁵; the
+/// exact second event of the tree instead of the runner-up: ×0.68 (its walk down the
+/// tree costs more than it saves).
+pub const LOOK_AHEAD_MIN_DISKS: usize = 50_000;
 
 /// Fewest cells per side the engine works with. Two disks in neighbouring cells are then
 /// less than half a box apart along each axis (with the crossing margin, see
@@ -563,11 +570,13 @@ impl Engine {
             self.queue.prefetch(i);
             self.prefetch_crossing(i);
             if self.look_ahead {
-                // The event after this one is most likely the runner-up's: its loads
-                // start now.
+                // The event after this one is most likely the runner-up's: the lines its
+                // start reads (cell coordinates, crossing step, record) are requested
+                // now, by address alone, so that nothing here waits for them.
                 let r = self.queue.runner_up();
                 if r < self.n {
-                    self.prefetch_crossing(r);
+                    self.cells.prefetch_coords(r as u32);
+                    prefetch(&self.steps[r]);
                     prefetch(&self.disks[r]);
                 }
             }
