@@ -978,6 +978,27 @@ mod tests {
         Engine::from_state(&config, disks, 0.0, 0, 0.0)
     }
 
+    /// The look-ahead only requests lines: an engine with it and one without execute the
+    /// same collisions, to the bit.
+    #[test]
+    fn the_look_ahead_changes_no_collision() {
+        let config = Config {
+            n: LOOK_AHEAD_MIN_DISKS as u64,
+            eta: 0.1,
+            ..Config::default()
+        };
+        let init = crate::init::initial_state(&config).unwrap();
+        let mut with = Engine::new(&config, &init);
+        let mut without = with.clone();
+        assert!(with.look_ahead);
+        without.look_ahead = false;
+        for _ in 0..20_000 {
+            assert_eq!(with.next_event(), without.next_event());
+        }
+        assert_eq!(with.counters(), without.counters());
+        assert!(with.counters().collisions >= 20_000);
+    }
+
     #[test]
     fn a_dropped_tangent_pass_leaves_the_next_partner_planned() {
         let mut e = grazing_then_head_on();
