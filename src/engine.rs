@@ -77,14 +77,14 @@ pub fn cell_target(eta: f64, sigma: f64) -> f64 {
 
 /// Smallest system whose events also request the lines of the event that probably comes
 /// next (the queue's runner-up): its cell coordinates, crossing step and record, by
-/// address alone. Below, the state stays in the 2 MB L2 cache and the requests are pure
-/// cost. Measured (interleaved, unrecorded, median ratio with / without): N = 10⁴ ×0.96,
-/// 3·10⁴ ×0.98, 5·10⁴ ×1.025, 10⁵ ×1.07 and ×1.04 (8 and 6 pairs). Requesting the
-/// runner-up's crossing cells as well (which waits for its coordinates to compute their
-/// addresses; the rule until this one, from N = 2·10⁵) did no better at N = 10⁶ (×0.98
-/// against this, 4 pairs) or 3·10⁶ (×0.98); its queue lines as well: ×0.99 at 10⁵; the
-/// exact second event of the tree instead of the runner-up: ×0.68 (its walk down the
-/// tree costs more than it saves).
+/// address alone. Below, most of the state stays in the 2 MB L2 cache and the requests
+/// are pure cost. Measured (interleaved, unrecorded, median ratio with / without):
+/// N = 10⁴ ×0.96, 3·10⁴ ×0.98, 5·10⁴ ×1.025, 10⁵ ×1.07 and ×1.04 (8 and 6 pairs).
+/// Requesting the runner-up's crossing cells as well (which waits for its coordinates to
+/// compute their addresses; the rule until this one, from N = 2·10⁵) did no better at
+/// N = 10⁶ (×0.98 against this, 4 pairs) or 3·10⁶ (×0.98); its queue lines as well: ×0.99
+/// at 10⁵; the exact second event of the tree instead of the runner-up: ×0.68 (its walk
+/// down the tree costs more than it saves).
 pub const LOOK_AHEAD_MIN_DISKS: usize = 50_000;
 
 /// Fewest cells per side the engine works with. Two disks in neighbouring cells are then
