@@ -105,11 +105,47 @@ pub fn min_box_side(sigma: f64) -> f64 {
     MIN_CELLS_PER_SIDE as f64 * min_cell_width(sigma)
 }
 
+/// Most cells per disk: a very dilute gas gets cells wider than [`cell_target`] rather
+/// than a grid that outgrows its disks (η = 10⁻⁶, N = 200: 25 million cells of 2.5σ,
+/// 400 MB, where 5700 cells of 166σ hold the same disks). Below η ≈ 0.0125 (where 2.5σ
+/// cells number 8 per disk) the cells widen with this cap; the collisions are the same,
+/// only the work to find them changes.
+pub const MAX_CELLS_PER_DISK: f64 = 8.0;
+
+/// Cells a grid may always have, however few its disks.
+const CELL_ALLOWANCE: f64 = 4096.0;
+
+/// The narrowest cells a grid of `n` disks in a box of side `l` may have: wide enough
+/// that there are at most [`MAX_CELLS_PER_DISK`] per disk (and [`CELL_ALLOWANCE`]).
+pub fn widest_grid_floor(n: usize, l: f64) -> f64 {
+    l / (MAX_CELLS_PER_DISK * n as f64 + CELL_ALLOWANCE).sqrt()
+}
+
 /// The engine's cell grid for `n` disks in a box of side `l`: cells about
-/// [`cell_target`] wide, but at least [`MIN_CELLS_PER_SIDE`] per side (the box is
-/// never smaller than [`min_box_side`]).
+/// [`cell_target`] wide (wider where that would make more than [`MAX_CELLS_PER_DISK`]
+/// per disk), but at least [`MIN_CELLS_PER_SIDE`] per side (the box is never smaller
+/// than [`min_box_side`]).
 fn engine_grid(n: usize, l: f64, eta: f64, sigma: f64) -> CellGrid {
-    grid_of_width(n, l, cell_target(eta, sigma), sigma)
+    grid_of_width(n, l, initial_cell_width(n, l, eta, sigma), sigma)
+}
+
+fn initial_cell_width(n: usize, l: f64, eta: f64, sigma: f64) -> f64 {
+    cell_target(eta, sigma).max(widest_grid_floor(n, l))
+}
+
+/// Cells per side of the grid an engine starts with for `config` (recorded in the log as
+/// `derived.cells_per_side`).
+pub fn initial_cells_per_side(config: &Config) -> u32 {
+    let n = config.n as usize;
+    let l = crate::theory::box_length(config.n, config.eta, config.sigma);
+    let target = initial_cell_width(n, l, config.eta, config.sigma);
+    CellGrid::cells_per_side(l, capped_width(l, target), min_cell_width(config.sigma))
+}
+
+/// Bytes of the engine's cell grid at the start for `config` (the memory estimate's).
+pub fn initial_grid_bytes(config: &Config) -> u64 {
+    let nc = initial_cells_per_side(config) as u64;
+    nc * nc * 16
 }
 
 /// A grid of cells about `target` wide (but at least [`MIN_CELLS_PER_SIDE`] per side).
@@ -440,8 +476,8 @@ impl Engine {
         }
         let seen = (found as f64 / cells as f64).max(1e-3);
         let w = self.cells.width;
-        let wanted =
-            (w * (SCAN_OCCUPANCY / seen).sqrt()).clamp(self.base_width, WIDEST_CELL * self.sigma);
+        let widest = (WIDEST_CELL * self.sigma).max(self.base_width);
+        let wanted = (w * (SCAN_OCCUPANCY / seen).sqrt()).clamp(self.base_width, widest);
         if (wanted / w - 1.0).abs() < REVIEW_HYSTERESIS {
             return;
         }

@@ -38,7 +38,9 @@ fn place_disks(config: &Config, bx: &PeriodicBox, rng: &mut Rng) -> Result<Vec<V
     let sigma = config.sigma;
     // Cells two diameters wide (any width ≥ σ finds every overlap): half the memory per
     // disk of σ-wide ones' four times as many cells, and the same placement.
-    let mut grid = CellGrid::new(n, bx.l, 2.0 * sigma, sigma);
+    // In a very dilute gas, wider: no more cells than the engine's grid may have.
+    let width = (2.0 * sigma).max(crate::engine::widest_grid_floor(n, bx.l));
+    let mut grid = CellGrid::new(n, bx.l, width, sigma);
     let mut pos: Vec<Vec2> = Vec::with_capacity(n);
     for i in 0..n {
         let mut attempts = 0;

@@ -28,6 +28,7 @@ pub mod memory;
 pub mod observer;
 pub mod progress;
 pub mod queue;
+pub mod recover;
 pub mod render;
 pub mod replay;
 pub mod restitution;
@@ -37,6 +38,7 @@ pub mod select;
 pub mod spill;
 pub mod stats;
 pub mod theory;
+pub mod verify;
 
 pub use config::Config;
 pub use error::{Error, Result};

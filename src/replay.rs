@@ -3,14 +3,13 @@
 //! that the state at any time, and every later snapshot and energy sample, is reproduced
 //! bit for bit.
 
-use std::collections::VecDeque;
 use std::path::Path;
 
 use crate::collision::{self, energy_loss, DiskState};
 use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::geometry::{PeriodicBox, Vec2};
-use crate::log::{read_log, CollisionRecord, Flow, LogSummary, Snapshot, Topic};
+use crate::log::{read_log, CollisionRecord, Flow, Snapshot, Topic};
 use crate::observer::EnergySample;
 use crate::restitution::Law;
 
@@ -178,31 +177,6 @@ impl Replayer {
         }
         Ok(())
     }
-
-    /// Compares against a recorded energy sample taken after exactly `self.collisions`
-    /// collisions: kinetic energy, momentum and dissipated energy, bit for bit.
-    pub fn check_sample(&self, s: &EnergySample) -> std::result::Result<(), Mismatch> {
-        let what = format!("energy sample at t = {} ({} collisions)", s.t, s.collisions);
-        let e = self.kinetic_energy();
-        let p = self.momentum();
-        let checks = [
-            ("kinetic energy", s.kinetic_energy, e),
-            ("energy dissipated", s.dissipated, self.dissipated),
-            ("momentum x", s.momentum[0], p.x),
-            ("momentum y", s.momentum[1], p.y),
-        ];
-        for (name, recorded, rebuilt) in checks {
-            if recorded.to_bits() != rebuilt.to_bits() {
-                return Err(Mismatch {
-                    what,
-                    detail: format!(
-                        "{name} recorded {recorded:e}, from the collision records {rebuilt:e}"
-                    ),
-                });
-            }
-        }
-        Ok(())
-    }
 }
 
 /// The config a log was recorded with, from its `/run` start message.
@@ -240,137 +214,6 @@ fn first_replayer(
         r.dissipated = s.dissipated;
     }
     Ok(r)
-}
-
-/// What [`verify_log`] found.
-#[derive(Debug, Clone)]
-pub struct Verification {
-    /// The log's summary.
-    pub summary: LogSummary,
-    /// Collision records replayed.
-    pub collisions: u64,
-    /// Snapshots compared.
-    pub snapshots: u64,
-    /// Energy samples compared.
-    pub samples: u64,
-    /// The first disagreement, if any.
-    pub mismatch: Option<Mismatch>,
-}
-
-/// Walks the whole log: from the first snapshot, applies every collision record, and
-/// checks every later snapshot and every energy sample bit for bit. Stops at the first
-/// mismatch. `progress` is called with the collisions replayed so far.
-pub fn verify_log(path: &Path, mut progress: impl FnMut(u64)) -> Result<Verification> {
-    let mut config: Option<Config> = None;
-    let mut replayer: Option<Replayer> = None;
-    let mut pending: VecDeque<EnergySample> = VecDeque::new();
-    let (mut snapshots, mut samples) = (0u64, 0u64);
-    let mut mismatch: Option<Mismatch> = None;
-    let summary = read_log(path, |msg| {
-        let bad = |m: String| Error::bad_log(path, m);
-        match msg.topic {
-            Topic::Run => {
-                if let Some(c) = start_config(path, msg)? {
-                    config = Some(c);
-                }
-            }
-            Topic::Energy => pending.push_back(msg.energy().map_err(bad)?),
-            Topic::Snapshots => {
-                let snap = msg.snapshot().map_err(bad)?;
-                match &replayer {
-                    None => {
-                        replayer = Some(first_replayer(
-                            path,
-                            config.as_ref(),
-                            &snap,
-                            pending.front(),
-                        )?);
-                    }
-                    Some(r) => {
-                        if let Err(m) = r.check_snapshot(&snap) {
-                            mismatch = Some(m);
-                            return Ok(Flow::Stop);
-                        }
-                    }
-                }
-                snapshots += 1;
-            }
-            Topic::Collisions => {
-                let batch = msg.collisions().map_err(bad)?;
-                let r = replayer
-                    .as_mut()
-                    .ok_or_else(|| bad("collision records before the first snapshot".into()))?;
-                for k in 0..batch.len() {
-                    if let Err(m) = check_due_samples(r, &mut pending, &mut samples) {
-                        mismatch = Some(m);
-                        return Ok(Flow::Stop);
-                    }
-                    if let Err(m) = r.apply(&batch.get(k)) {
-                        mismatch = Some(m);
-                        return Ok(Flow::Stop);
-                    }
-                }
-                progress(r.collisions);
-            }
-        }
-        if let Some(r) = &replayer {
-            if let Err(m) = check_due_samples(r, &mut pending, &mut samples) {
-                mismatch = Some(m);
-                return Ok(Flow::Stop);
-            }
-        }
-        Ok(Flow::Continue)
-    })?;
-    // In a complete log every sample's collisions are recorded; in a cut one the last
-    // records may be lost with the open chunk, and their samples cannot be checked.
-    if mismatch.is_none() && summary.complete() {
-        if let Some(s) = pending.front() {
-            mismatch = Some(Mismatch {
-                what: format!("energy sample at t = {}", s.t),
-                detail: format!(
-                    "taken after {} collisions, but the log holds only {}",
-                    s.collisions,
-                    replayer.as_ref().map_or(0, |r| r.collisions)
-                ),
-            });
-        }
-    }
-    let collisions = replayer.as_ref().map_or(0, |r| r.collisions);
-    if replayer.is_none() && mismatch.is_none() {
-        return Err(Error::bad_log(path, "no snapshot to start the replay from"));
-    }
-    Ok(Verification {
-        summary,
-        collisions,
-        snapshots,
-        samples,
-        mismatch,
-    })
-}
-
-fn check_due_samples(
-    r: &Replayer,
-    pending: &mut VecDeque<EnergySample>,
-    checked: &mut u64,
-) -> std::result::Result<(), Mismatch> {
-    while let Some(s) = pending.front() {
-        if s.collisions > r.collisions {
-            break;
-        }
-        if s.collisions < r.collisions {
-            return Err(Mismatch {
-                what: format!("energy sample at t = {}", s.t),
-                detail: format!(
-                    "taken after {} collisions, but it comes after record {} in the log",
-                    s.collisions, r.collisions
-                ),
-            });
-        }
-        r.check_sample(s)?;
-        *checked += 1;
-        pending.pop_front();
-    }
-    Ok(())
 }
 
 /// Rebuilds the exact state at simulated time `t`: the last snapshot at or before `t`,

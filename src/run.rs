@@ -68,9 +68,11 @@ pub struct Control {
     pub check_every: Option<u64>,
 }
 
-/// The merged linear and logarithmic sample grids.
+/// The merged linear and logarithmic sample grids: the times of the energy samples a run
+/// takes between its start and its end, a function of the config alone (and of the time a
+/// resumed run starts at), so that a reader can recompute them.
 #[derive(Debug, Clone)]
-struct SampleGrid {
+pub struct SampleGrid {
     dt: Option<f64>,
     per_decade: Option<u32>,
     t_min: f64,
@@ -79,7 +81,8 @@ struct SampleGrid {
 }
 
 impl SampleGrid {
-    fn new(config: &Config) -> Self {
+    /// The grids of `config`, before their first point.
+    pub fn new(config: &Config) -> Self {
         SampleGrid {
             dt: config.record.sample_dt,
             per_decade: config.record.samples_per_decade,
@@ -101,12 +104,13 @@ impl SampleGrid {
     }
 
     /// Time of the next sample.
-    fn next(&self) -> f64 {
+    pub fn next(&self) -> f64 {
         self.lin_time().min(self.log_time())
     }
 
-    /// Consumes the sample due at `t` and names its grid.
-    fn advance(&mut self, t: f64) -> &'static str {
+    /// Consumes the samples due at or before `t` and names the grid of the one at `t`
+    /// (`linear`, `log` or `both`).
+    pub fn advance(&mut self, t: f64) -> &'static str {
         let (lin, log) = (self.lin_time() <= t, self.log_time() <= t);
         while self.lin_time() <= t {
             self.next_lin += 1;
@@ -123,8 +127,50 @@ impl SampleGrid {
 }
 
 /// Collision count of snapshot mark k: the first C with 2C/N ≥ k·every.
-fn snapshot_mark(k: u64, every: f64, n: u64) -> u64 {
+pub fn snapshot_mark(k: u64, every: f64, n: u64) -> u64 {
     (k as f64 * every * n as f64 / 2.0).ceil() as u64
+}
+
+/// The collision counts at which a run takes its regular snapshots: the marks
+/// [`snapshot_mark`] k = 1, 2, … past the collisions it starts from, each taken at the
+/// collision that reaches it (marks closer than one collision share it). A function of
+/// the config and the start alone, so that a reader can recompute them.
+#[derive(Debug, Clone)]
+pub struct SnapshotMarks {
+    every: Option<f64>,
+    n: u64,
+    k: u64,
+    next: u64,
+}
+
+impl SnapshotMarks {
+    /// The marks of `config` after a start at `c0` collisions.
+    pub fn after(config: &Config, c0: u64) -> Self {
+        let mut m = SnapshotMarks {
+            every: config.record.snapshot_every_cpp,
+            n: config.n,
+            k: 0,
+            next: u64::MAX,
+        };
+        m.pass(c0);
+        m
+    }
+
+    /// The collision count of the next regular snapshot (`u64::MAX`: none).
+    #[inline]
+    pub fn next(&self) -> u64 {
+        self.next
+    }
+
+    /// Consumes every mark up to `c` collisions.
+    pub fn pass(&mut self, c: u64) {
+        let Some(every) = self.every else { return };
+        self.k = self.k.max(1);
+        while snapshot_mark(self.k, every, self.n) <= c {
+            self.k += 1;
+        }
+        self.next = snapshot_mark(self.k, every, self.n);
+    }
 }
 
 fn take_sample(engine: &Engine, n: u64, grid: &str) -> EnergySample {
@@ -273,8 +319,7 @@ fn run_engine<O: Observer>(
         .stop
         .t_floor
         .map_or(f64::NEG_INFINITY, |t| t * n as f64);
-    let every = config.record.snapshot_every_cpp;
-    let mut snap_k = 0u64; // next mark index
+    let mut marks = SnapshotMarks::after(config, c0);
     let mut snapshots = 0u64;
     let mut last_snapshot_collisions = None;
     let mut collapse = CollapseWatch::new(n, c0, now);
@@ -293,26 +338,16 @@ fn run_engine<O: Observer>(
         observer.snapshot(first_snapshot, &engine.state())?;
         snapshots += 1;
         last_snapshot_collisions = Some(c0);
-        if let Some(every) = every {
-            snap_k = 1;
-            while snapshot_mark(snap_k, every, n) <= c0 {
-                snap_k += 1;
-            }
-        }
         loop {
             match engine.next_event() {
                 Event::Collision(ev) => {
                     observer.collision(&ev)?;
                     let c = ev.index + 1;
-                    if let Some(every) = every {
-                        if c >= snapshot_mark(snap_k, every, n) {
-                            observer.snapshot(first_snapshot + snapshots, &engine.state())?;
-                            snapshots += 1;
-                            last_snapshot_collisions = Some(c);
-                            while snapshot_mark(snap_k, every, n) <= c {
-                                snap_k += 1;
-                            }
-                        }
+                    if c >= marks.next() {
+                        observer.snapshot(first_snapshot + snapshots, &engine.state())?;
+                        snapshots += 1;
+                        last_snapshot_collisions = Some(c);
+                        marks.pass(c);
                     }
                     if let (Some(k), Some(checker)) = (check_every, checker.as_mut()) {
                         if c % k == 0 && checker.check(&engine, c).is_err() {

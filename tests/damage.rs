@@ -9,8 +9,8 @@ use std::process::Command;
 
 use common::{granlog, info_json, record, rewrite_messages, small, start_long_run, temp_dir};
 use granlog::log::{read_log, Flow};
-use granlog::replay::verify_log;
 use granlog::restitution::Law;
+use granlog::verify::verify_log;
 
 /// Every reading tool on `file`: exit 0, or exit 2 with one line on stderr; never a
 /// panic (101) or a signal.
@@ -229,5 +229,5 @@ fn a_length_field_claiming_gigabytes_is_damage_not_an_allocation() {
         Ok(Flow::Continue)
     });
     let damage = summary.unwrap().damage.unwrap();
-    assert!(damage.contains("exceeds limit"), "{damage}");
+    assert!(damage.contains("claims"), "{damage}");
 }

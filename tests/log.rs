@@ -203,7 +203,7 @@ fn a_snapshot_in_pieces_reads_whole_and_a_missing_piece_is_named() {
     assert_eq!(snapshots, produced.snapshots);
     assert_eq!(summary.snapshots, snapshots.len() as u64);
     assert_eq!(summary.messages["/snapshots"], 3 * summary.snapshots);
-    let verified = granlog::replay::verify_log(&path, |_| {}).unwrap();
+    let verified = granlog::verify::verify_log(&path, |_| {}).unwrap();
     assert!(verified.mismatch.is_none(), "{verified:?}");
 
     // The same log with each snapshot in one message (as format 2 wrote it) is the same
@@ -226,25 +226,27 @@ fn a_snapshot_in_pieces_reads_whole_and_a_missing_piece_is_named() {
         messages(&path)["/snapshots"]
     );
 
-    // The middle piece of the second snapshot missing: an error that says where.
+    // The middle piece of the second snapshot missing: damage, named, where it is.
     let gap = dir.join("gap.mcap");
     copy_messages(&path, &gap, true, |k, _| k != 4);
     let err = read_log(&gap, |_| Ok(Flow::Continue))
-        .unwrap_err()
-        .to_string();
+        .unwrap()
+        .damage
+        .unwrap();
     assert!(
         err.contains(&format!(
             "snapshot 1 ends after {SNAPSHOT_PIECE} of its {n} disks"
         )),
         "{err}"
     );
-    // The last piece of the last snapshot missing from a finalized file: an error too.
+    // The last piece of the last snapshot missing from a finalized file: damage too.
     let last = 3 * produced.snapshots.len() - 1;
     let short = dir.join("short.mcap");
     copy_messages(&path, &short, true, |k, _| k != last);
     let err = read_log(&short, |_| Ok(Flow::Continue))
-        .unwrap_err()
-        .to_string();
+        .unwrap()
+        .damage
+        .unwrap();
     assert!(err.contains("ends after"), "{err}");
     // A run killed while it wrote its last snapshot: the file is read up to it, and its
     // pieces are named as the damage.
@@ -272,11 +274,11 @@ fn a_snapshot_in_pieces_reads_whole_and_a_missing_piece_is_named() {
     );
     // Recovered, its whole snapshots are written in pieces again, and it replays.
     let recovered = dir.join("recovered.mcap");
-    granlog::log::recover::recover(&killed, &recovered, false).unwrap();
+    granlog::recover::recover(&killed, &recovered, false).unwrap();
     let summary = read_log(&recovered, |_| Ok(Flow::Continue)).unwrap();
     assert!(summary.complete(), "{summary:?}");
     assert_eq!(summary.snapshots, produced.snapshots.len() as u64 - 1);
     assert_eq!(summary.messages["/snapshots"], 3 * summary.snapshots);
-    let verified = granlog::replay::verify_log(&recovered, |_| {}).unwrap();
+    let verified = granlog::verify::verify_log(&recovered, |_| {}).unwrap();
     assert!(verified.mismatch.is_none(), "{verified:?}");
 }

@@ -5,9 +5,10 @@ mod common;
 use std::process::Command;
 
 use common::{record, rewrite, small, temp_dir, Collector};
-use granlog::replay::{state_at, verify_log};
+use granlog::replay::state_at;
 use granlog::restitution::Law;
 use granlog::run::{simulate, Control};
+use granlog::verify::verify_log;
 
 #[test]
 fn verify_passes_for_every_law() {

@@ -9,7 +9,7 @@
 //! and no bit is lost. Layout 1 (plain columns, format version 1) is still read.
 //! Format version 3 changed `/snapshots` only (a snapshot in pieces).
 
-pub use super::snapshot::{Snapshot, SnapshotJoiner, SNAPSHOT_PIECE};
+pub use super::snapshot::{Snapshot, SnapshotJoiner, SNAPSHOT_LAYOUT, SNAPSHOT_PIECE};
 
 /// Version of the whole log format; bumped with any change to a channel.
 pub const FORMAT_VERSION: u32 = 3;
@@ -66,7 +66,8 @@ pub const SNAPSHOT_SCHEMA: (&str, &str) = (
     include_str!("../../schemas/granlog.Snapshot.v3.json"),
 );
 /// Binary layout version written into every `/collisions` message.
-const LAYOUT: u32 = 2;
+pub const COLLISION_LAYOUT: u32 = 2;
+const LAYOUT: u32 = COLLISION_LAYOUT;
 
 /// Units of the recorded quantities.
 pub const UNITS: [(&str, &str); 5] = [
@@ -175,6 +176,15 @@ impl CollisionBatch {
             g: self.g[k],
             eps: self.eps[k],
         }
+    }
+
+    /// Keeps only the first `k` records.
+    pub fn truncate(&mut self, k: usize) {
+        self.t.truncate(k);
+        self.i.truncate(k);
+        self.j.truncate(k);
+        self.g.truncate(k);
+        self.eps.truncate(k);
     }
 
     /// Empties the batch; the next record gets run index `first_index`.

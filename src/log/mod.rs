@@ -1,9 +1,9 @@
 //! The MCAP log: its format, the recorder that writes it, the reader that streams it,
 //! the recovery of unfinished logs.
 
+pub mod container;
 pub mod format;
 pub mod reader;
-pub mod recover;
 pub mod snapshot;
 pub mod writer;
 
@@ -12,10 +12,47 @@ pub use reader::{read_log, read_log_from, Flow, LogMessage, LogSummary, Topic};
 pub use writer::Recorder;
 
 /// Whether `a` and `b` name the same existing file (an output that would overwrite an
-/// input). A path that does not exist is no other file.
+/// input): the same device and inode, so that a hard link, a symbolic link or a
+/// bind-mount alias is found as well as the same path. A path that does not exist is no
+/// other file.
 pub fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
-    match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
-        (Ok(a), Ok(b)) => a == b,
+    match (std::fs::metadata(a), std::fs::metadata(b)) {
+        (Ok(a), Ok(b)) => same_inode(&a, &b),
         _ => false,
     }
+}
+
+#[cfg(unix)]
+fn same_inode(a: &std::fs::Metadata, b: &std::fs::Metadata) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    a.dev() == b.dev() && a.ino() == b.ino()
+}
+
+#[cfg(not(unix))]
+fn same_inode(_: &std::fs::Metadata, _: &std::fs::Metadata) -> bool {
+    false
+}
+
+/// Refuses an `output` that is the file `input` (see [`same_file`]); `what` names the
+/// output in the message.
+pub fn refuse_same_file(
+    input: &std::path::Path,
+    output: &std::path::Path,
+    what: &str,
+) -> crate::Result<()> {
+    if same_file(input, output) {
+        return Err(crate::Error::config(
+            "out",
+            format!(
+                "{what} would overwrite {} (the same file{}): give another output",
+                input.display(),
+                if input == output {
+                    ""
+                } else {
+                    ", under another name"
+                }
+            ),
+        ));
+    }
+    Ok(())
 }

@@ -9,9 +9,7 @@ use std::fs::File;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-use mcap::records::Record;
-use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
-
+use super::container::{read_container, Item, Limits, Next, NotMcap, Statistics};
 use super::format::*;
 use crate::error::{Error, Result};
 use crate::observer::{EnergySample, RunEnd};
@@ -42,6 +40,16 @@ pub enum Topic {
 }
 
 impl Topic {
+    /// The channel's topic.
+    pub fn name(self) -> &'static str {
+        match self {
+            Topic::Run => TOPIC_RUN,
+            Topic::Collisions => TOPIC_COLLISIONS,
+            Topic::Energy => TOPIC_ENERGY,
+            Topic::Snapshots => TOPIC_SNAPSHOTS,
+        }
+    }
+
     fn from_name(name: &str) -> Option<Topic> {
         match name {
             TOPIC_RUN => Some(Topic::Run),
@@ -140,171 +148,252 @@ impl LogSummary {
 
 /// Streams the log at `path`, calling `visit` for every message of a granlog channel in
 /// file order, until it returns [`Flow::Stop`]. Errors from `visit` stop the pass and are
-/// returned. A file that is not
-/// MCAP, or an MCAP file from another program, is an error; damage after a valid start is
-/// not: the pass ends there and the summary records it.
+/// returned. A file that is not MCAP, or an MCAP file from another program, is an error;
+/// damage after a valid start is not: the pass ends there and the summary records it.
+/// Damage is anything the container does not vouch for (see [`super::container`]: a cut,
+/// a checksum that fails, bytes after the end) and anything the log's own bookkeeping
+/// contradicts: a collision batch out of sequence, a second start or end message, a
+/// message after the end, an end message whose counts are not what the file holds, a
+/// summary whose message counts are not the data's. A visitor never sees a message of a
+/// chunk whose checksum failed.
 pub fn read_log(path: &Path, visit: impl FnMut(&LogMessage) -> Result<Flow>) -> Result<LogSummary> {
     let io = |error| Error::Io {
         path: path.to_path_buf(),
         error,
     };
     let file = File::open(path).map_err(io)?;
-    let bytes = file.metadata().map_err(io)?.len();
-    read_log_from(file, bytes, path, visit)
+    let meta = file.metadata().map_err(io)?;
+    if meta.is_dir() {
+        return Err(Error::bad_log(path, "a directory, not a file"));
+    }
+    read_log_from(file, meta.len(), path, visit)
 }
 
 /// [`read_log`] over any byte stream of `bytes` bytes (`path` only names it in errors
 /// and the summary): the fuzz target's way in.
 pub fn read_log_from(
-    mut file: impl Read,
+    file: impl Read,
     bytes: u64,
     path: &Path,
     mut visit: impl FnMut(&LogMessage) -> Result<Flow>,
 ) -> Result<LogSummary> {
-    let io = |error| Error::Io {
-        path: path.to_path_buf(),
-        error,
-    };
-    let options = LinearReaderOptions::default()
-        .with_validate_chunk_crcs(true)
-        .with_record_length_limit(record_limit(bytes));
-    let mut reader = LinearReader::new_with_options(options);
     let mut summary = LogSummary {
         path: path.to_path_buf(),
         bytes,
         ..Default::default()
     };
+    let limits = Limits {
+        file: bytes,
+        record: record_limit(bytes),
+    };
     let mut topics: BTreeMap<u16, String> = BTreeMap::new();
+    let mut per_channel: BTreeMap<u16, u64> = BTreeMap::new();
+    let mut statistics: Option<Statistics> = None;
     let mut joiner = SnapshotJoiner::with_limit(record_limit(bytes));
-    let mut saw_header = false;
-    let mut offset = 0u64;
-    while let Some(event) = reader.next_event() {
-        let event = match event {
-            Ok(e) => e,
-            Err(e) => {
-                if !saw_header {
-                    return Err(Error::bad_log(path, format!("not an MCAP file ({e})")));
+    let mut granlog = false;
+    // Damage found in the messages (the container was fine): the pass ends there.
+    let mut damage: Option<String> = None;
+    let ended = read_container(file, limits, |item| -> Result<Next> {
+        match item {
+            Item::Header { profile, library } => {
+                if profile != PROFILE {
+                    return Err(Error::bad_log(
+                        path,
+                        format!(
+                            "an MCAP file from another program (profile '{profile}', library \
+                             '{library}')"
+                        ),
+                    ));
                 }
-                summary.damage = Some(format!("{e} after byte {offset}"));
-                break;
+                granlog = true;
+                summary.library = library.to_string();
             }
-        };
-        match event {
-            LinearReadEvent::ReadRequest(need) => {
-                let got = file.read(reader.insert(need)).map_err(io)?;
-                offset += got as u64;
-                reader.notify_read(got);
+            Item::Channel { id, topic, .. } => {
+                topics.insert(id, topic.to_string());
             }
-            LinearReadEvent::Record { opcode, data } => {
-                let record = match mcap::parse_record(opcode, data) {
-                    Ok(r) => r,
-                    Err(e) => {
-                        if !saw_header {
-                            return Err(Error::bad_log(path, format!("not an MCAP file ({e})")));
-                        }
-                        summary.damage = Some(format!("bad record after byte {offset}: {e}"));
-                        break;
-                    }
+            Item::Schema { .. } => {}
+            Item::Metadata { name, map } => {
+                if name == METADATA_NAME {
+                    summary.metadata = map;
+                }
+            }
+            Item::Statistics(s) => statistics = Some(s),
+            Item::Message {
+                channel,
+                log_time,
+                publish_time,
+                data,
+            } => {
+                *per_channel.entry(channel).or_default() += 1;
+                let name = topics.get(&channel).map(String::as_str);
+                let name = name.unwrap_or("<unknown channel>");
+                *summary.messages.entry(name.to_string()).or_default() += 1;
+                let Some(topic) = Topic::from_name(name) else {
+                    return Ok(Next::Continue);
                 };
-                match record {
-                    Record::Header(h) => {
-                        if h.profile != PROFILE {
-                            return Err(Error::bad_log(
-                                path,
-                                format!(
-                                    "an MCAP file from another program (profile '{}', library '{}')",
-                                    h.profile, h.library
-                                ),
-                            ));
+                let t = log_time as f64 * 1e-9;
+                summary.time_span = Some(match summary.time_span {
+                    None => (t, t),
+                    Some((a, b)) => (a.min(t), b.max(t)),
+                });
+                // A layout this version cannot read is not damage: the log is newer.
+                if let Some(m) = unknown_layout(topic, data) {
+                    return Err(Error::bad_log(path, m));
+                }
+                // A snapshot reaches the visitor whole, once its last piece is in.
+                let data = match topic {
+                    Topic::Snapshots => match joiner.add(data) {
+                        Ok(Some(whole)) => whole,
+                        Ok(None) => return Ok(Next::Continue),
+                        Err(m) => {
+                            damage = Some(m);
+                            return Ok(Next::Stop);
                         }
-                        saw_header = true;
-                        summary.library = h.library;
-                    }
-                    Record::Channel(c) => {
-                        topics.insert(c.id, c.topic);
-                    }
-                    Record::Metadata(m) if m.name == METADATA_NAME => {
-                        summary.metadata = m.metadata;
-                    }
-                    Record::Footer(_) => summary.finalized = true,
-                    Record::Message { header, data } => {
-                        let name = topics.get(&header.channel_id).map(String::as_str);
-                        let name = name.unwrap_or("<unknown channel>");
-                        *summary.messages.entry(name.to_string()).or_default() += 1;
-                        let Some(topic) = Topic::from_name(name) else {
-                            continue;
-                        };
-                        let t = header.log_time as f64 * 1e-9;
-                        summary.time_span = Some(match summary.time_span {
-                            None => (t, t),
-                            Some((a, b)) => (a.min(t), b.max(t)),
-                        });
-                        // A snapshot reaches the visitor whole, once its last piece is in.
-                        let data = match topic {
-                            Topic::Snapshots => match joiner.add(&data) {
-                                Ok(Some(whole)) => whole,
-                                Ok(None) => continue,
-                                Err(m) => return Err(Error::bad_log(path, m)),
-                            },
-                            _ => &data,
-                        };
-                        let msg = LogMessage {
-                            topic,
-                            log_time: header.log_time,
-                            publish_time: header.publish_time,
-                            data,
-                        };
-                        account(&mut summary, &msg).map_err(|m| Error::bad_log(path, m))?;
-                        if visit(&msg)? == Flow::Stop {
-                            summary.stopped_early = true;
-                            break;
-                        }
-                    }
-                    _ => {}
+                    },
+                    _ => data,
+                };
+                let msg = LogMessage {
+                    topic,
+                    log_time,
+                    publish_time,
+                    data,
+                };
+                if let Err(m) = account(&mut summary, &msg) {
+                    damage = Some(m);
+                    return Ok(Next::Stop);
+                }
+                if visit(&msg)? == Flow::Stop {
+                    summary.stopped_early = true;
+                    return Ok(Next::Stop);
                 }
             }
         }
-    }
-    if !saw_header {
+        Ok(Next::Continue)
+    })?;
+    let ended = match ended {
+        Ok(end) => end,
+        Err(NotMcap(why)) => {
+            return Err(Error::bad_log(path, format!("not an MCAP file ({why})")));
+        }
+    };
+    if !granlog {
         return Err(Error::bad_log(path, "empty, or not an MCAP file"));
     }
-    if let Some((index, joined, total)) = joiner.incomplete() {
-        if !summary.stopped_early {
-            let what = format!("snapshot {index} ends after {joined} of its {total} disks");
-            if summary.finalized && summary.damage.is_none() {
-                return Err(Error::bad_log(path, what));
-            }
-            // A run killed while it wrote a snapshot: the pieces in are of no use.
-            summary.damage = Some(match summary.damage.take() {
-                Some(cut) => format!("{cut}; {what}"),
-                None => what,
-            });
-        }
+    summary.finalized = ended.finalized;
+    summary.damage = damage.or(ended.damage);
+    if summary.stopped_early {
+        return Ok(summary);
     }
-    if summary.start.is_none() && summary.damage.is_none() && !summary.stopped_early {
+    if summary.damage.is_none() && summary.finalized {
+        summary.damage = inconsistency(&summary, statistics.as_ref(), &per_channel, ended.chunks);
+    }
+    if let Some((index, joined, total)) = joiner.incomplete() {
+        // A run killed while it wrote a snapshot: the pieces in are of no use.
+        let what = format!("snapshot {index} ends after {joined} of its {total} disks");
+        summary.damage = Some(match summary.damage.take() {
+            Some(cut) => format!("{cut}; {what}"),
+            None => what,
+        });
+    }
+    if summary.start.is_none() && summary.damage.is_none() {
         return Err(Error::bad_log(path, "no /run start message"));
     }
     Ok(summary)
 }
 
-/// Updates the summary's counts from one message.
+/// For a binary channel, a message of a layout version this reader does not know.
+fn unknown_layout(topic: Topic, data: &[u8]) -> Option<String> {
+    let (what, known) = match topic {
+        Topic::Collisions => ("collision batch", 1..=COLLISION_LAYOUT),
+        Topic::Snapshots => ("snapshot", 1..=SNAPSHOT_LAYOUT),
+        _ => return None,
+    };
+    let version = u32::from_le_bytes(data.get(..4)?.try_into().ok()?);
+    (!known.contains(&version)).then(|| {
+        format!(
+            "{what} layout version {version}, expected {} to {}: written by a newer granlog?",
+            known.start(),
+            known.end()
+        )
+    })
+}
+
+/// What a finalized file says of itself that its data does not bear out: the end
+/// message's counts, the summary's message and chunk counts.
+fn inconsistency(
+    s: &LogSummary,
+    statistics: Option<&Statistics>,
+    per_channel: &BTreeMap<u16, u64>,
+    chunks: u32,
+) -> Option<String> {
+    if let Some(end) = &s.end {
+        let held = [
+            (
+                "collisions",
+                end.collisions,
+                s.first_collision + s.collisions,
+            ),
+            ("snapshots", end.snapshots, s.snapshots),
+            ("energy samples", end.samples, s.samples),
+        ];
+        for (what, said, held) in held {
+            if said != held {
+                return Some(format!(
+                    "the end message counts {said} {what}, the log holds {held}"
+                ));
+            }
+        }
+    }
+    let stats = statistics?;
+    let messages: u64 = per_channel.values().sum();
+    if stats.message_count != messages || &stats.channel_message_counts != per_channel {
+        return Some(format!(
+            "the summary counts {} messages ({:?} by channel), the data holds {messages} \
+             ({per_channel:?})",
+            stats.message_count, stats.channel_message_counts
+        ));
+    }
+    (stats.chunk_count != chunks).then(|| {
+        format!(
+            "the summary counts {} chunks, the data holds {chunks}",
+            stats.chunk_count
+        )
+    })
+}
+
+/// Updates the summary's counts from one message; `Err` says what in the log's own
+/// bookkeeping the message contradicts.
 fn account(summary: &mut LogSummary, msg: &LogMessage) -> std::result::Result<(), String> {
+    let at = |t: u64| format!("t = {}", t as f64 * 1e-9);
+    if summary.end.is_some() {
+        return Err(format!(
+            "a {} message after the /run end message ({})",
+            msg.topic.name(),
+            at(msg.log_time)
+        ));
+    }
+    if summary.start.is_none() && msg.topic != Topic::Run {
+        return Err(format!(
+            "a {} message before the /run start message",
+            msg.topic.name()
+        ));
+    }
     match msg.topic {
         Topic::Collisions => {
             // The header and two times only: visitors that need the columns decode them.
             let head = CollisionBatch::peek(msg.data)?;
             let (first_index, count, span) = (head.first_index, head.count, head.span);
-            if let Some((first, last)) = span {
-                summary.collision_span = Some(match summary.collision_span {
-                    None => (first, last),
-                    Some((a, _)) => (a, last),
-                });
-            }
             let expected = summary.first_collision + summary.collisions;
             if first_index != expected {
                 return Err(format!(
                     "collision batch starts at record {first_index}, expected {expected}"
                 ));
+            }
+            if let Some((first, last)) = span {
+                summary.collision_span = Some(match summary.collision_span {
+                    None => (first, last),
+                    Some((a, _)) => (a, last),
+                });
             }
             summary.collisions += count as u64;
         }
@@ -313,6 +402,9 @@ fn account(summary: &mut LogSummary, msg: &LogMessage) -> std::result::Result<()
         Topic::Run => {
             let value = msg.run()?;
             match value.get("type").and_then(|t| t.as_str()) {
+                Some("start") if summary.start.is_some() => {
+                    return Err("a second /run start message".into())
+                }
                 Some("start") => {
                     let resumed = value.pointer("/derived/resumed_from/collisions");
                     summary.first_collision = resumed.and_then(|c| c.as_u64()).unwrap_or(0);

@@ -21,7 +21,8 @@ use crate::collision::DiskState;
 pub const SNAPSHOT_PIECE: usize = 2048;
 
 /// Layout version written into every `/snapshots` message.
-const LAYOUT: u32 = 3;
+pub const SNAPSHOT_LAYOUT: u32 = 3;
+const LAYOUT: u32 = SNAPSHOT_LAYOUT;
 /// Header bytes of layouts 1 and 2 (version, count, collisions, time, index).
 const HEADER_V2: usize = 32;
 /// Header bytes of layout 3: layout 2's, then `total` and `first`.

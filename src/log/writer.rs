@@ -239,6 +239,12 @@ impl LogCopy {
         self.w.after(m.topic)
     }
 
+    /// Writes a collision batch, as the recorder does.
+    pub fn batch(&mut self, batch: &CollisionBatch) -> Result<()> {
+        self.w.write_batch(batch)?;
+        self.w.after(Topic::Collisions)
+    }
+
     /// Writes a snapshot (as the reader gives it: whole) in pieces, as the recorder does.
     pub fn snapshot(&mut self, snap: &Snapshot, log_time: u64) -> Result<()> {
         let mut bytes = Vec::new();

@@ -6,7 +6,8 @@ use std::path::PathBuf;
 use clap::Args;
 
 use granlog::progress::PassProgress;
-use granlog::replay::{state_at, verify_log};
+use granlog::replay::state_at;
+use granlog::verify::verify_log;
 use granlog::{Error, Result};
 
 use crate::Outcome;
