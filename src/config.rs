@@ -15,6 +15,33 @@ pub const ETA_MAX: f64 = 0.547;
 /// Largest number of disks: indices are 32-bit.
 pub const N_MAX: u64 = u32::MAX as u64 - 1;
 
+/// Lowest packing fraction: the box is then about 3·10⁴·√N diameters wide, where a
+/// position's round-off (1 ulp) is still below 10⁻¹¹·√N σ.
+pub const ETA_MIN: f64 = 1e-9;
+
+/// Range of the scales σ, m and of the thermal speed √(2T0/m): wide, but far from where
+/// f64 squares and sums overflow or lose every digit.
+pub const SCALE_RANGE: (f64, f64) = (1e-100, 1e100);
+
+/// Most energy samples per collision the linear grid may take at the start (estimated
+/// from Enskog's collision rate at T0): beyond, the run would write samples and hardly
+/// simulate.
+pub const MAX_SAMPLES_PER_COLLISION: f64 = 100.0;
+
+/// Most energy samples a run with `stop.until_time` may schedule on its linear grid.
+pub const MAX_SAMPLES: f64 = 1e8;
+
+/// Narrowest snapshot spacing in collisions per particle: a snapshot is 60 bytes per
+/// disk before compression, so snapshots every 0.01 collisions per particle already cost
+/// 12 kB per collision, 700 times the records.
+pub const MIN_SNAPSHOT_EVERY_CPP: f64 = 0.01;
+
+/// Most snapshots a run with `stop.until_cpp` may schedule.
+pub const MAX_SNAPSHOTS: f64 = 1e6;
+
+/// Largest config file read, in bytes.
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+
 /// One experiment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -107,6 +134,37 @@ impl Default for RecordConfig {
     }
 }
 
+/// The dotted path of the first JSON array in `v`, if any.
+fn array_in(v: &serde_json::Value, at: &str) -> Option<String> {
+    match v {
+        serde_json::Value::Array(_) => Some(at.to_string()),
+        serde_json::Value::Object(map) => map.iter().find_map(|(k, x)| {
+            array_in(
+                x,
+                &if at.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{at}.{k}")
+                },
+            )
+        }),
+        _ => None,
+    }
+}
+
+/// `x` within [`SCALE_RANGE`].
+fn scale(key: &str, x: f64) -> Result<f64> {
+    let (lo, hi) = SCALE_RANGE;
+    if (lo..=hi).contains(&positive(key, x)?) {
+        Ok(x)
+    } else {
+        Err(Error::config(
+            key,
+            format!("must lie in [{lo:e}, {hi:e}], got {x:e}"),
+        ))
+    }
+}
+
 fn finite(key: &str, x: f64) -> Result<f64> {
     if x.is_finite() {
         Ok(x)
@@ -135,13 +193,55 @@ fn restitution_coefficient(key: &str, eps: f64) -> Result<()> {
 }
 
 impl Config {
-    /// Parses a JSON config; missing keys take their defaults, unknown keys are errors.
-    /// `source` names the text in messages (a path, or "<stdin>").
+    /// Parses a JSON config; missing keys take their defaults, unknown keys are errors,
+    /// and so is any JSON array (a config is objects of named keys: an array would be
+    /// read by position). `source` names the text in messages (a path, or "<stdin>").
     pub fn from_json(text: &str, source: &str) -> Result<Config> {
-        serde_json::from_str(text).map_err(|e| Error::ConfigParse {
+        let parse = |message: String| Error::ConfigParse {
             source: source.to_string(),
-            message: e.to_string(),
-        })
+            message,
+        };
+        let value: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| parse(e.to_string()))?;
+        if let Some(at) = array_in(&value, "") {
+            return Err(parse(format!(
+                "{} is a JSON array; a config is an object of named keys (see --print-config)",
+                if at.is_empty() { "the config" } else { &at }
+            )));
+        }
+        serde_json::from_str(text).map_err(|e| parse(e.to_string()))
+    }
+
+    /// Reads and parses a config file of at most [`MAX_CONFIG_BYTES`].
+    pub fn from_file(path: &std::path::Path) -> Result<Config> {
+        use std::io::Read;
+        let io = |error| Error::Io {
+            path: path.to_path_buf(),
+            error,
+        };
+        let file = std::fs::File::open(path).map_err(io)?;
+        if file.metadata().map_err(io)?.is_dir() {
+            return Err(Error::ConfigParse {
+                source: path.display().to_string(),
+                message: "a directory, not a file".into(),
+            });
+        }
+        let mut bytes = Vec::new();
+        file.take(MAX_CONFIG_BYTES + 1)
+            .read_to_end(&mut bytes)
+            .map_err(io)?;
+        let source = path.display().to_string();
+        if bytes.len() as u64 > MAX_CONFIG_BYTES {
+            return Err(Error::ConfigParse {
+                source,
+                message: format!("larger than {MAX_CONFIG_BYTES} bytes: not a config"),
+            });
+        }
+        let text = String::from_utf8(bytes).map_err(|_| Error::ConfigParse {
+            source: source.clone(),
+            message: "not UTF-8 text".into(),
+        })?;
+        Config::from_json(&text, &source)
     }
 
     /// The config as pretty JSON, for `--print-config`.
@@ -152,9 +252,14 @@ impl Config {
     /// Estimated peak resident memory of a recorded run, in bytes: about 180 bytes per
     /// disk for the engine and the initial placement, plus ~100 per disk for encoding a
     /// snapshot (measured peaks at N = 10⁶: 177 MB unrecorded, 274 MB recorded), plus a
-    /// few MB of buffers.
+    /// few MB of buffers, plus the cell grids (the engine's, and the placement's of cells
+    /// up to 1.6 times as many), which in a dilute gas outgrow the rest.
     pub fn memory_estimate(&self) -> u64 {
-        self.n.saturating_mul(300).saturating_add(16 << 20)
+        let grids = crate::engine::initial_grid_bytes(self).saturating_mul(3);
+        self.n
+            .saturating_mul(300)
+            .saturating_add(16 << 20)
+            .saturating_add(grids)
     }
 
     /// Checks every value; the first problem found is returned with its key.
@@ -169,6 +274,15 @@ impl Config {
             ));
         }
         let eta = positive("eta", self.eta)?;
+        if eta < ETA_MIN {
+            return Err(Error::config(
+                "eta",
+                format!(
+                    "packing fraction {eta:e} is below {ETA_MIN:e}: the box would be so wide \
+                     that positions lose the precision collisions need"
+                ),
+            ));
+        }
         if eta > ETA_MAX {
             return Err(Error::config(
                 "eta",
@@ -178,15 +292,31 @@ impl Config {
                 ),
             ));
         }
-        let sigma = positive("sigma", self.sigma)?;
-        positive("mass", self.mass)?;
+        let sigma = scale("sigma", self.sigma)?;
+        scale("mass", self.mass)?;
         if finite("t0", self.t0)? < 0.0 {
             return Err(Error::config(
                 "t0",
                 format!("must be >= 0, got {}", self.t0),
             ));
         }
+        if self.t0 > 0.0 {
+            let v = (2.0 * self.t0 / self.mass).sqrt();
+            let (lo, hi) = SCALE_RANGE;
+            if !(lo..=hi).contains(&v) {
+                return Err(Error::config(
+                    "t0",
+                    format!("the thermal speed sqrt(2 T0 / m) = {v:e} is outside [{lo:e}, {hi:e}]"),
+                ));
+            }
+        }
         let l = crate::theory::box_length(self.n, eta, sigma);
+        if l > SCALE_RANGE.1 {
+            return Err(Error::config(
+                "sigma",
+                format!("the box side {l:e} exceeds {:e}", SCALE_RANGE.1),
+            ));
+        }
         if l < crate::engine::min_box_side(sigma) {
             return Err(Error::config(
                 "n",
@@ -272,9 +402,102 @@ impl Config {
         }
         positive("record.log_t_min", r.log_t_min)?;
         if let Some(x) = r.snapshot_every_cpp {
-            positive("record.snapshot_every_cpp", x)?;
+            if positive("record.snapshot_every_cpp", x)? < MIN_SNAPSHOT_EVERY_CPP {
+                return Err(Error::config(
+                    "record.snapshot_every_cpp",
+                    format!(
+                        "snapshots every {x} collisions per particle would cost {:.0} bytes per \
+                         collision (a snapshot is 60 bytes per disk); use at least \
+                         {MIN_SNAPSHOT_EVERY_CPP}",
+                        120.0 / x
+                    ),
+                ));
+            }
+            if let Some(cpp) = s.until_cpp {
+                if cpp / x > MAX_SNAPSHOTS {
+                    return Err(Error::config(
+                        "record.snapshot_every_cpp",
+                        format!(
+                            "{:.3e} snapshots to reach {cpp} collisions per particle; at most \
+                             {MAX_SNAPSHOTS:e}",
+                            cpp / x
+                        ),
+                    ));
+                }
+            }
+        }
+        self.validate_sampling()
+    }
+
+    /// Collisions per unit time of the whole gas at the start, N ν(T0)/2 (Enskog).
+    pub fn initial_collision_rate(&self) -> f64 {
+        0.5 * self.n as f64
+            * crate::theory::enskog_frequency(self.eta, self.sigma, self.mass, self.t0)
+    }
+
+    /// The linear sample grid against the collisions it samples: refused when it would
+    /// take more than [`MAX_SAMPLES_PER_COLLISION`] samples per collision at the start, or
+    /// more than [`MAX_SAMPLES`] samples by `stop.until_time`.
+    fn validate_sampling(&self) -> Result<()> {
+        let Some(dt) = self.record.sample_dt else {
+            return Ok(());
+        };
+        let rate = self.initial_collision_rate();
+        if rate > 0.0 {
+            let per_collision = 1.0 / (dt * rate);
+            if per_collision > MAX_SAMPLES_PER_COLLISION {
+                return Err(Error::config(
+                    "record.sample_dt",
+                    format!(
+                        "a sample every {dt:e} is {per_collision:.3e} energy samples per collision \
+                         at the start (the gas collides {rate:.3e} times per unit time at T0 = \
+                         {}): use record.sample_dt >= {:.3e}, or null for the logarithmic grid only",
+                        self.t0,
+                        1.0 / (MAX_SAMPLES_PER_COLLISION * rate)
+                    ),
+                ));
+            }
+        }
+        if let Some(t) = self.stop.until_time {
+            if t / dt > MAX_SAMPLES {
+                return Err(Error::config(
+                    "record.sample_dt",
+                    format!(
+                        "a sample every {dt:e} to t = {t:e} is {:.3e} samples; at most {MAX_SAMPLES:e}",
+                        t / dt
+                    ),
+                ));
+            }
         }
         Ok(())
+    }
+
+    /// What a physicist should know before such a run starts (one line each): a constant
+    /// ε gas cooling by Haff's law reaches a far `stop.until_cpp` only at astronomical
+    /// times, with a linear sample every `record.sample_dt` until then.
+    pub fn warnings(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        if let (Law::Constant { eps, tc: None }, Some(cpp), Some(dt), None) = (
+            self.restitution,
+            self.stop.until_cpp,
+            self.record.sample_dt,
+            self.stop.until_time,
+        ) {
+            // Haff: 2C/N = (4 / (1 − ε²)) ln(1 + t/τ_H), so t = τ_H (e^{cpp (1−ε²)/4} − 1).
+            let rate = crate::theory::haff_rate(eps, self.eta, self.sigma, self.mass, self.t0);
+            if rate > 0.0 && eps < 1.0 {
+                let t = ((cpp * (1.0 - eps * eps) / 4.0).exp() - 1.0) / rate;
+                if t / dt > 1e7 {
+                    out.push(format!(
+                        "by Haff's law this gas reaches {cpp} collisions per particle only at t ~ \
+                         {t:.1e}, with an energy sample every {dt} until then ({:.1e} samples): \
+                         consider stop.until_time, stop.t_floor or record.sample_dt = null",
+                        t / dt
+                    ));
+                }
+            }
+        }
+        out
     }
 }
 

@@ -63,6 +63,20 @@ pub enum Error {
         /// What went wrong (its stderr, trimmed).
         message: String,
     },
+    /// A command-line argument out of range (named without its dashes).
+    Argument {
+        /// The flag, e.g. `at`.
+        name: String,
+        /// What is wrong and what is allowed.
+        message: String,
+    },
+    /// A request outside what a (healthy) log holds, e.g. a time past its end.
+    OutOfRange {
+        /// The log.
+        path: PathBuf,
+        /// What was asked and what the log holds.
+        message: String,
+    },
     /// A file is not a (readable) granlog log.
     BadLog {
         /// The file concerned.
@@ -77,6 +91,14 @@ impl Error {
     pub fn config(key: &str, message: impl Into<String>) -> Self {
         Error::Config {
             key: key.to_string(),
+            message: message.into(),
+        }
+    }
+
+    /// Shorthand for [`Error::Argument`].
+    pub fn argument(name: &str, message: impl Into<String>) -> Self {
+        Error::Argument {
+            name: name.to_string(),
             message: message.into(),
         }
     }
@@ -123,6 +145,8 @@ impl fmt::Display for Error {
                 path.display(),
                 path.display()
             ),
+            Error::Argument { name, message } => write!(f, "--{name}: {message}"),
+            Error::OutOfRange { path, message } => write!(f, "{}: {message}", path.display()),
             Error::BadLog { path, message } => {
                 write!(
                     f,

@@ -26,6 +26,7 @@ pub mod init;
 pub mod log;
 pub mod memory;
 pub mod observer;
+pub mod output;
 pub mod progress;
 pub mod queue;
 pub mod recover;

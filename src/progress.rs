@@ -1,5 +1,7 @@
-//! The progress line on stderr: collisions/s, T, collisions per particle, ETA. An
-//! observer like any other; it only reads the clock every few thousand collisions.
+//! The progress line on stderr: collisions/s, collisions per particle against the target,
+//! simulated time, T, ETA. An observer like any other; it only reads the clock every few
+//! thousand collisions. Nothing here panics when stderr is closed: its writes' errors
+//! are ignored.
 
 use std::io::Write;
 use std::time::Instant;
@@ -19,7 +21,11 @@ pub struct Progress {
     last_print: f64,
     n: u64,
     until_cpp: Option<f64>,
+    until_time: Option<f64>,
+    /// Collisions when the run started (a resumed run's are not its work).
+    first: u64,
     collisions: u64,
+    t: f64,
     temperature: f64,
     printed: bool,
 }
@@ -34,27 +40,45 @@ impl Progress {
             last_print: 0.0,
             n: 1,
             until_cpp: None,
+            until_time: None,
+            first: 0,
             collisions: 0,
+            t: 0.0,
             temperature: f64::NAN,
             printed: false,
         }
     }
 
     fn print(&mut self, now: f64) {
-        let rate = self.collisions as f64 / now.max(1e-9);
+        let rate = (self.collisions - self.first) as f64 / now.max(1e-9);
         let cpp = 2.0 * self.collisions as f64 / self.n as f64;
-        let eta = match self.until_cpp {
-            Some(target) if rate > 0.0 => {
-                let left = (target - cpp).max(0.0) * self.n as f64 / 2.0 / rate;
-                format!("ETA {}", render_duration(left))
+        // The share done of the nearer of the two targets that can be foreseen.
+        let first_cpp = 2.0 * self.first as f64 / self.n as f64;
+        let by_cpp = self
+            .until_cpp
+            .map(|target| ((cpp - first_cpp) / (target - first_cpp).max(1e-300)).clamp(0.0, 1.0));
+        let target = match self.until_cpp {
+            Some(target) => format!(
+                "2C/N {cpp:>9.2} of {target} ({:.0}%)",
+                100.0 * by_cpp.unwrap_or(0.0)
+            ),
+            None => format!("2C/N {cpp:>9.2}"),
+        };
+        let time = match self.until_time {
+            Some(end) => format!("t {:>10.4e} of {end:e}", self.t),
+            None => format!("t {:>10.4e}", self.t),
+        };
+        let eta = match (self.until_cpp, by_cpp) {
+            (Some(_), Some(done)) if rate > 0.0 && done > 0.0 => {
+                format!("ETA {}", render_duration(now * (1.0 - done) / done))
             }
             _ => String::new(),
         };
-        eprint!(
-            "\r{:>12} collisions  {:>7.3} M/s  cpp {:>9.2}  T {:>10.4e}  {:>8}  {}   ",
+        let _ = write!(
+            std::io::stderr(),
+            "\r{:>12} collisions  {:>7.3} M/s  {target}  {time}  T {:>10.4e}  {:>8}  {}   ",
             self.collisions,
             rate / 1e6,
-            cpp,
             self.temperature,
             render_duration(now),
             eta
@@ -78,9 +102,13 @@ pub fn render_duration(s: f64) -> String {
 }
 
 impl Observer for Progress {
-    fn start(&mut self, config: &Config, _d: &Derived, _s: &StateView) -> Result<()> {
+    fn start(&mut self, config: &Config, _d: &Derived, s: &StateView) -> Result<()> {
         self.n = config.n;
         self.until_cpp = config.stop.until_cpp;
+        self.until_time = config.stop.until_time;
+        self.first = s.collisions;
+        self.collisions = s.collisions;
+        self.t = s.now;
         self.temperature = config.t0;
         self.started = Instant::now();
         Ok(())
@@ -90,6 +118,7 @@ impl Observer for Progress {
     fn collision(&mut self, e: &CollisionEvent) -> Result<()> {
         self.collisions = e.index + 1;
         if self.enabled && self.collisions.is_multiple_of(CHECK_EVERY) {
+            self.t = e.t;
             let now = self.started.elapsed().as_secs_f64();
             if now - self.last_print >= 0.25 {
                 self.last_print = now;
@@ -106,7 +135,7 @@ impl Observer for Progress {
 
     fn finish(&mut self, _end: &RunEnd) -> Result<()> {
         if self.printed {
-            eprintln!();
+            let _ = writeln!(std::io::stderr());
         }
         Ok(())
     }
@@ -114,7 +143,8 @@ impl Observer for Progress {
     fn warning(&mut self, message: &str) {
         if self.warnings {
             // On a line of its own, even in the middle of the progress line.
-            eprintln!(
+            let _ = writeln!(
+                std::io::stderr(),
                 "{}granlog: warning: {message}",
                 if self.printed { "\n" } else { "" }
             );
@@ -149,7 +179,11 @@ impl PassProgress {
         let now = self.started.elapsed().as_secs_f64();
         if now - self.last > 0.25 {
             self.last = now;
-            eprint!("\r{what}: {done} ({:.2} M/s)   ", done as f64 / now / 1e6);
+            let _ = write!(
+                std::io::stderr(),
+                "\r{what}: {done} ({:.2} M/s)   ",
+                done as f64 / now / 1e6
+            );
             let _ = std::io::stderr().flush();
         }
     }
@@ -157,7 +191,7 @@ impl PassProgress {
     /// Clears the line.
     pub fn finish(&mut self) {
         if self.enabled && self.last > 0.0 {
-            eprint!("\r{:60}\r", "");
+            let _ = write!(std::io::stderr(), "\r{:60}\r", "");
             let _ = std::io::stderr().flush();
         }
     }

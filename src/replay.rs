@@ -268,6 +268,27 @@ pub fn state_at(path: &Path, t: f64) -> Result<(Config, Snapshot)> {
             format!("the log does not replay: {m}"),
         ));
     }
+    let start_time = |v: &serde_json::Value| {
+        v.pointer("/derived/resumed_from/time")
+            .and_then(|t| t.as_f64())
+            .unwrap_or(0.0)
+    };
+    let start = result.start.as_ref().map_or(0.0, start_time);
+    if t < start {
+        let from = result
+            .start
+            .as_ref()
+            .and_then(|v| v.pointer("/derived/resumed_from/log"))
+            .and_then(|l| l.as_str())
+            .unwrap_or("?");
+        return Err(Error::OutOfRange {
+            path: path.to_path_buf(),
+            message: format!(
+                "t = {t} is before this log starts, at t = {start}: it continues {from} \
+                 (resumed from its last snapshot); replay that log for earlier times"
+            ),
+        });
+    }
     if !result.stopped_early {
         // The whole log was read without passing t.
         let last = result
@@ -279,12 +300,14 @@ pub fn state_at(path: &Path, t: f64) -> Result<(Config, Snapshot)> {
             let unfinished = if result.complete() {
                 ""
             } else {
-                " (the log is not complete)"
+                " (the log is not complete: its readable part ends there)"
             };
-            return Err(Error::bad_log(
-                path,
-                format!("t = {t} is past the end of the log at t = {last}{unfinished}"),
-            ));
+            return Err(Error::OutOfRange {
+                path: path.to_path_buf(),
+                message: format!(
+                    "t = {t} is past the end of the log, which covers t = {start} .. {last}{unfinished}"
+                ),
+            });
         }
     }
     let config = config.ok_or_else(|| Error::bad_log(path, "no /run start message"))?;

@@ -137,6 +137,9 @@ fn a_killed_run_is_recovered() {
     let mut child = start_long_run(&dir, "k.mcap", 1000, 900);
     child.kill().unwrap(); // SIGKILL: no chance to finish the file
     child.wait().unwrap();
+    // The log of a run that did not finish is named as such; the final name is free.
+    assert!(!dir.join("k.mcap").exists());
+    std::fs::rename(dir.join("k.mcap.partial"), dir.join("k.mcap")).unwrap();
     let v = info_json("k.mcap", &dir);
     assert_eq!(v["complete"], false, "{v}");
     let kept = v["collisions"].as_u64().unwrap();
@@ -209,12 +212,14 @@ fn a_full_disk_is_an_error_and_keeps_what_was_written() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert_eq!(err.lines().count(), 1, "{err}");
-    assert!(err.contains("f.mcap: recording stopped"), "{err}");
-    assert!(err.contains("granlog recover"), "{err}");
-    let v = info_json("f.mcap", &dir);
+    assert!(err.contains("f.mcap.partial: recording stopped"), "{err}");
+    assert!(err.contains("File too large"), "{err}");
+    assert!(err.contains("granlog recover f.mcap.partial"), "{err}");
+    assert!(!dir.join("f.mcap").exists());
+    let v = info_json("f.mcap.partial", &dir);
     assert_eq!(v["complete"], false, "{v}");
     assert!(v["collisions"].as_u64().unwrap() > 10_000, "{v}");
-    let o = granlog(&["recover", "f.mcap", "r.mcap"], &dir);
+    let o = granlog(&["recover", "f.mcap.partial", "r.mcap"], &dir);
     assert_eq!(o.status.code(), Some(0));
     let o = granlog(&["replay", "r.mcap", "--verify"], &dir);
     assert_eq!(o.status.code(), Some(0));

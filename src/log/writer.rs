@@ -12,7 +12,7 @@
 //! snapshot it was writing.
 
 use std::collections::BTreeMap;
-use std::fs::{File, OpenOptions};
+use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
@@ -25,6 +25,7 @@ use super::reader::{LogMessage, Topic};
 use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::observer::{CollisionEvent, Derived, EnergySample, Observer, RunEnd, StateView};
+use crate::output::{OnFailure, Output};
 
 /// Batches the channel between the event loop and the writer thread holds.
 const IN_FLIGHT: usize = 4;
@@ -42,6 +43,8 @@ enum Message {
     Start {
         config: Box<Config>,
         derived: Box<Derived>,
+        /// Simulated time of the start (not 0 for a resumed run).
+        t: f64,
     },
     Collisions(CollisionBatch),
     Sample(EnergySample),
@@ -66,9 +69,18 @@ pub struct Recorder {
 
 impl Recorder {
     /// Creates the file and starts its writer thread. Without `force` an existing file is
-    /// refused (and never touched).
+    /// refused (and never touched); with it, it is replaced once the log is finalized
+    /// (see [`crate::output`]: until then the log is `PATH.partial`).
     pub fn create(path: &Path, force: bool) -> Result<Self> {
-        let writer = LogWriter::create(path, force)?;
+        Self::new(Output::create(path, force, OnFailure::Keep)?)
+    }
+
+    /// Records into `output` (made with [`Output::create`] beforehand, so that an
+    /// unwritable output is refused before a long set-up); starts the writer thread.
+    pub fn new(output: Output) -> Result<Self> {
+        let path = output.writing_to().to_path_buf();
+        let path = path.as_path();
+        let writer = LogWriter::create(output)?;
         let (to_writer, from_recorder) = sync_channel(IN_FLIGHT);
         let (give_back, free) = sync_channel(IN_FLIGHT + 2);
         let (give_back_piece, free_pieces) = sync_channel(IN_FLIGHT + 2);
@@ -161,6 +173,7 @@ impl Observer for Recorder {
         self.send(Message::Start {
             config: Box::new(config.clone()),
             derived: Box::new(derived.clone()),
+            t: state.now,
         })
     }
 
@@ -211,10 +224,11 @@ pub struct LogCopy {
 }
 
 impl LogCopy {
-    /// Creates the file; without `force` an existing file is refused.
+    /// Creates the file; without `force` an existing file is refused. Nothing appears
+    /// under `path` until [`LogCopy::finish`] (a failed copy leaves nothing).
     pub fn create(path: &Path, force: bool) -> Result<Self> {
         Ok(LogCopy {
-            w: LogWriter::create(path, force)?,
+            w: LogWriter::create(Output::create(path, force, OnFailure::Remove)?)?,
         })
     }
 
@@ -257,31 +271,20 @@ impl LogCopy {
     }
 
     /// Writes `end` as the `/run` end message (if given) and finalizes the file.
-    pub fn finish(mut self, end: Option<&RunEnd>) -> Result<()> {
-        match end {
-            Some(end) => self.w.finish(end),
-            None => {
-                let result = self.w.writer.finish();
-                result.map_err(|e| self.w.mcap_err(e))?;
-                let file = self.w.writer.into_inner();
-                file.into_inner()
-                    .map_err(|e| e.into_error())
-                    .and_then(|f| f.sync_all())
-                    .map_err(|error| Error::Io {
-                        path: self.w.path.clone(),
-                        error,
-                    })
-            }
-        }
+    pub fn finish(self, end: Option<&RunEnd>) -> Result<()> {
+        self.w.finish(end)
     }
 }
 
 /// The writer thread's side: owns the MCAP writer and the file.
 struct LogWriter {
+    /// Where the bytes go (the partial file until the log is finalized).
     path: PathBuf,
     writer: mcap::Writer<BufWriter<File>>,
     /// The same file, for syncing it to the disk.
     file: File,
+    /// The output, moved to its final name once finalized.
+    output: Output,
     channels: Channels,
     buf: Vec<u8>,
     /// Collision batches in the open chunk.
@@ -299,29 +302,14 @@ struct Channels {
 }
 
 impl LogWriter {
-    fn create(path: &Path, force: bool) -> Result<Self> {
+    fn create(output: Output) -> Result<Self> {
+        let path = output.writing_to();
         let io = |error| Error::Io {
             path: path.to_path_buf(),
             error,
         };
-        let mut open = OpenOptions::new();
-        open.write(true);
-        if force {
-            open.create(true).truncate(true);
-        } else {
-            open.create_new(true);
-        }
-        let file = open.open(path).map_err(|e| {
-            if e.kind() == std::io::ErrorKind::AlreadyExists {
-                Error::OutputExists(path.to_path_buf())
-            } else {
-                io(e)
-            }
-        })?;
-        let mcap_err = |e: mcap::McapError| Error::Mcap {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        };
+        let file = output.try_clone_file()?;
+        let mcap_err = |e: mcap::McapError| mcap_error(path, e);
         let sync_handle = file.try_clone().map_err(io)?;
         let mut writer = mcap::WriteOptions::new()
             .profile(PROFILE)
@@ -361,6 +349,7 @@ impl LogWriter {
             path: path.to_path_buf(),
             writer,
             file: sync_handle,
+            output,
             channels,
             buf: Vec::with_capacity(BATCH_SIZE * 32 + 16),
             batches_in_chunk: 0,
@@ -380,7 +369,7 @@ impl LogWriter {
     ) -> Result<()> {
         for message in messages {
             match message {
-                Message::Start { config, derived } => self.write_start(&config, &derived)?,
+                Message::Start { config, derived, t } => self.write_start(&config, &derived, t)?,
                 Message::Collisions(batch) => {
                     self.write_batch(&batch)?;
                     let _ = give_back.try_send(batch);
@@ -403,24 +392,14 @@ impl LogWriter {
                         })?;
                     }
                 }
-                Message::Finish(end) => return self.finish(&end),
+                Message::Finish(end) => return self.finish(Some(&end)),
             }
         }
         self.close_chunk()
     }
 
     fn mcap_err(&self, e: mcap::McapError) -> Error {
-        match e {
-            // The operating system's words ("No space left on device") say it best.
-            mcap::McapError::Io(error) => Error::Io {
-                path: self.path.clone(),
-                error,
-            },
-            e => Error::Mcap {
-                path: self.path.clone(),
-                message: e.to_string(),
-            },
-        }
+        mcap_error(&self.path, e)
     }
 
     fn write(&mut self, channel: u16, log_time: u64, publish_time: u64, data: &[u8]) -> Result<()> {
@@ -482,6 +461,21 @@ impl LogWriter {
     }
 }
 
+/// An MCAP writer's error about the file at `path`: an I/O error in the operating
+/// system's words ("No space left on device"), which say it best.
+fn mcap_error(path: &Path, e: mcap::McapError) -> Error {
+    match e {
+        mcap::McapError::Io(error) => Error::Io {
+            path: path.to_path_buf(),
+            error,
+        },
+        e => Error::Mcap {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        },
+    }
+}
+
 #[derive(serde::Serialize)]
 struct StartMessage<'a> {
     r#type: &'static str,
@@ -502,7 +496,7 @@ struct EndMessage<'a> {
 }
 
 impl LogWriter {
-    fn write_start(&mut self, config: &Config, derived: &Derived) -> Result<()> {
+    fn write_start(&mut self, config: &Config, derived: &Derived, t: f64) -> Result<()> {
         let start = StartMessage {
             r#type: "start",
             format_version: FORMAT_VERSION,
@@ -533,19 +527,22 @@ impl LogWriter {
             metadata,
         });
         result.map_err(|e| self.mcap_err(e))?;
-        self.write_json(self.channels.run, 0.0, &start)
+        self.write_json(self.channels.run, t, &start)
     }
 
-    fn finish(mut self, end: &RunEnd) -> Result<()> {
-        self.write_json(self.channels.run, end.t, &EndMessage { r#type: "end", end })?;
+    /// Writes `end` (if given) as the `/run` end message, finalizes the MCAP file, syncs
+    /// it and moves it to its final name.
+    fn finish(mut self, end: Option<&RunEnd>) -> Result<()> {
+        if let Some(end) = end {
+            self.write_json(self.channels.run, end.t, &EndMessage { r#type: "end", end })?;
+        }
         let result = self.writer.finish();
         result.map_err(|e| self.mcap_err(e))?;
-        let mut file = self.writer.into_inner();
-        std::io::Write::flush(&mut file)
-            .and_then(|_| file.get_ref().sync_all())
-            .map_err(|error| Error::Io {
-                path: self.path.clone(),
-                error,
-            })
+        let file = self.writer.into_inner();
+        file.into_inner().map_err(|error| Error::Io {
+            path: self.path.clone(),
+            error: error.into_error(),
+        })?;
+        self.output.commit()
     }
 }

@@ -216,7 +216,11 @@ pub fn log_stats(
     let mut config: Option<Config> = None;
     let mut samples: Vec<EnergySample> = Vec::new();
     let mut snapshots: Vec<SnapshotStats> = Vec::new();
-    let mut e0: Option<f64> = None;
+    // T from the records: the kinetic energy of the last energy sample reached (by its
+    // collision count), less the losses of the records since. Re-anchored at every
+    // sample, the sum never loses the precision of a gas cooled by many decades.
+    let mut anchors: std::collections::VecDeque<(u64, f64)> = Default::default();
+    let mut anchor: Option<f64> = None;
     let mut lost = 0.0;
     let mut records = 0u64;
     let mut bins: Option<Bins> = None;
@@ -237,9 +241,7 @@ pub fn log_stats(
             }
             Topic::Energy => {
                 let s = msg.energy().map_err(bad)?;
-                if e0.is_none() {
-                    e0 = Some(s.kinetic_energy);
-                }
+                anchors.push_back((s.collisions, s.kinetic_energy));
                 samples.push(s);
             }
             Topic::Snapshots => {
@@ -264,8 +266,9 @@ pub fn log_stats(
                 let c = config
                     .as_ref()
                     .ok_or_else(|| bad("collisions before /run start".into()))?;
-                let e_start =
-                    e0.ok_or_else(|| bad("collisions before the first energy sample".into()))?;
+                if anchors.is_empty() && anchor.is_none() {
+                    return Err(bad("collisions before the first energy sample".into()));
+                }
                 let batch = msg.collisions().map_err(bad)?;
                 let bins = bins.as_mut().expect("set with the config");
                 let n = c.n as f64;
@@ -275,6 +278,17 @@ pub fn log_stats(
                 };
                 for k in 0..batch.len() {
                     let r = batch.get(k);
+                    let index = batch.first_index + k as u64;
+                    while let Some(&(c, e)) = anchors.front() {
+                        if c > index {
+                            break;
+                        }
+                        anchors.pop_front();
+                        if c == index || anchor.is_none() {
+                            (anchor, lost) = (Some(e), 0.0);
+                        }
+                    }
+                    let e_start = anchor.expect("set from the first sample");
                     let temperature = (e_start - lost) / n;
                     let b = bins.index(r.t);
                     if b >= bins.bins.len() {
@@ -352,6 +366,8 @@ pub fn log_stats(
         .as_ref()
         .map(|e| e.t)
         .or(summary.collision_span.map(|s| s.1));
+    // A resumed log starts later than t = 0: its first bin is counted from its start.
+    let start_t = samples.first().map_or(0.0, |s| s.t);
     let collisions = match bins {
         None => Vec::new(),
         Some(b) => {
@@ -359,6 +375,7 @@ pub fn log_stats(
             let mut energy_before = samples.first().map_or(0.0, |s| s.kinetic_energy);
             for (k, acc) in b.bins.iter().enumerate() {
                 let (start, mut end) = b.edges(k);
+                let start = start.max(start_t);
                 if let Some(te) = end_t {
                     end = end.min(te);
                 }

@@ -11,7 +11,11 @@ pub struct VelocityStats {
     pub temperature: f64,
     /// Sonine coefficient a2 = ⟨c⁴⟩/2 − 1 (2D), c = v/v_T, v_T = √(2T/m); 0 for Maxwell.
     pub a2: f64,
-    /// Standard error of a2 from the sample, √(Var c⁴ / N) / 2 (√(5/N) for Maxwell).
+    /// Standard error of a2, by the delta method for the ratio estimator
+    /// a2 = ⟨x²⟩/(2⟨x⟩²) − 1 with x = v²/⟨v²⟩ (c scaled by the sample's own temperature):
+    /// Var a2 ≈ [¼ Var(x²) + A² Var(x) − A Cov(x², x)] / N, A = ⟨x²⟩; 1/√N for Maxwell
+    /// (¼·20 + 4·1 − 2·4 = 1). Not √(Var c⁴/N)/2 = √(5/N), which ignores that the
+    /// temperature is estimated from the same sample.
     pub a2_error: f64,
     /// Fraction of disks with c > 2, and Maxwell's e⁻⁴.
     pub tail_c2: (f64, f64),
@@ -53,13 +57,14 @@ pub fn velocity_stats(
     let v2: Vec<f64> = vx.iter().zip(vy).map(|(a, b)| a * a + b * b).collect();
     let temperature = mass * v2.iter().sum::<f64>() / (2.0 * n);
     let vt2 = 2.0 * temperature / mass;
-    let (mut s4, mut s8) = (0.0, 0.0);
+    let (mut s4, mut s6, mut s8) = (0.0, 0.0, 0.0);
     let (mut above2, mut above3, mut interval) = (0u64, 0u64, 0u64);
     let mut counts = vec![0u64; bins];
     let width = C_MAX / bins as f64;
     for &w in &v2 {
         let c2 = if vt2 > 0.0 { w / vt2 } else { 0.0 };
         s4 += c2 * c2;
+        s6 += c2 * c2 * c2;
         s8 += c2 * c2 * c2 * c2;
         above2 += (c2 > 4.0) as u64;
         above3 += (c2 > 9.0) as u64;
@@ -72,7 +77,7 @@ pub fn velocity_stats(
         }
     }
     let m4 = s4 / n;
-    let var4 = (s8 / n - m4 * m4).max(0.0);
+    let a2_error = a2_standard_error(n, m4, s6 / n, s8 / n);
     let pi = std::f64::consts::PI;
     let distribution = (0..bins)
         .map(|k| {
@@ -90,7 +95,7 @@ pub fn velocity_stats(
     VelocityStats {
         temperature,
         a2: m4 / 2.0 - 1.0,
-        a2_error: (var4 / n).sqrt() / 2.0,
+        a2_error,
         tail_c2: (above2 as f64 / n, (-4.0f64).exp()),
         tail_c3: (above3 as f64 / n, (-9.0f64).exp()),
         step_interval: g_star.map(|g| {
@@ -99,6 +104,15 @@ pub fn velocity_stats(
         }),
         distribution,
     }
+}
+
+/// The delta-method standard error of a2 from the moments of x = c² (whose mean is 1 by
+/// construction): `m2` = ⟨x²⟩, `m3` = ⟨x³⟩, `m4` = ⟨x⁴⟩, over `n` disks.
+fn a2_standard_error(n: f64, m2: f64, m3: f64, m4: f64) -> f64 {
+    let var_x = m2 - 1.0;
+    let var_x2 = m4 - m2 * m2;
+    let cov = m3 - m2;
+    ((0.25 * var_x2 + m2 * m2 * var_x - m2 * cov).max(0.0) / n).sqrt()
 }
 
 #[cfg(test)]
@@ -115,7 +129,7 @@ mod tests {
         let vy: Vec<f64> = v.iter().map(|v| v.y).collect();
         let s = velocity_stats(&vx, &vy, 1.0, 40, Some(0.5));
         assert!((s.temperature - 1.0).abs() < 1e-12);
-        let expected_error = (5.0 / n as f64).sqrt();
+        let expected_error = (1.0 / n as f64).sqrt();
         assert!(
             (s.a2_error / expected_error - 1.0).abs() < 0.1,
             "{}",
@@ -134,6 +148,33 @@ mod tests {
             let sigma = (b.maxwell / b.count.max(1) as f64).sqrt() * 4.0;
             assert!((b.f - b.maxwell).abs() < sigma.max(1e-3), "{b:?}");
         }
+    }
+
+    #[test]
+    fn a2_error_is_the_spread_of_a2_over_independent_maxwell_samples() {
+        // 400 samples of 1000 disks: the standard deviation of a2 over them against the
+        // mean stated error (both about 1/sqrt(1000) = 0.0316); the √5-larger error of
+        // √(Var c⁴/N)/2 fails this.
+        let (samples, n) = (400, 1000);
+        let (mut a2, mut errors) = (Vec::new(), Vec::new());
+        for seed in 0..samples {
+            let v = maxwell_velocities(n, 1.0, 1.0, &mut Rng::from_seed(1000 + seed));
+            let vx: Vec<f64> = v.iter().map(|v| v.x).collect();
+            let vy: Vec<f64> = v.iter().map(|v| v.y).collect();
+            let s = velocity_stats(&vx, &vy, 1.0, 10, None);
+            a2.push(s.a2);
+            errors.push(s.a2_error);
+        }
+        let mean = a2.iter().sum::<f64>() / samples as f64;
+        let spread =
+            (a2.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (samples - 1) as f64).sqrt();
+        let stated = errors.iter().sum::<f64>() / samples as f64;
+        // The spread's own relative error over 400 samples is about 1/sqrt(800) = 3.5 %.
+        assert!(
+            (spread / stated - 1.0).abs() < 0.12,
+            "spread {spread}, stated {stated}"
+        );
+        assert!((stated * (n as f64).sqrt() - 1.0).abs() < 0.1, "{stated}");
     }
 
     #[test]

@@ -379,18 +379,18 @@ pub fn bench(mut args: BenchArgs) -> Result<Outcome> {
     let _ = std::fs::remove_dir_all(&dir);
     let (rows, raw) = result?;
 
-    println!(
+    crate::outln!(
         "granlog {} bench: step law (eps* = 0.6, g* = 0.1), T0 = 1, median of {} runs",
         env!("CARGO_PKG_VERSION"),
         args.repeats
     );
-    println!();
-    println!(
+    crate::outln!();
+    crate::outln!(
         "| case | M coll/s unrecorded | M coll/s recorded | recording cost | M events/s unrec / rec | bytes/collision | peak RSS B/disk unrec / rec |"
     );
-    println!("|---|---|---|---|---|---|---|");
+    crate::outln!("|---|---|---|---|---|---|---|");
     for r in &rows {
-        println!(
+        crate::outln!(
             "| {} | {:.3} | {:.3} | {:+.1} % | {:.2} / {:.2} | {:.2} | {:.0} / {:.0} |",
             r.label,
             r.unrec_cps / 1e6,
@@ -404,17 +404,17 @@ pub fn bench(mut args: BenchArgs) -> Result<Outcome> {
         );
     }
     if let Some(b) = &args.baseline {
-        println!();
-        println!(
+        crate::outln!();
+        crate::outln!(
             "Against the baseline {} (its runs alternating with these; speed-up = median over pairs of its run time / ours):",
             b.display()
         );
-        println!();
-        println!("| case | baseline unrec | this unrec | speed-up | baseline rec | this rec | speed-up |");
-        println!("|---|---|---|---|---|---|---|");
+        crate::outln!();
+        crate::outln!("| case | baseline unrec | this unrec | speed-up | baseline rec | this rec | speed-up |");
+        crate::outln!("|---|---|---|---|---|---|---|");
         for r in &rows {
             let Some(b) = &r.baseline else { continue };
-            println!(
+            crate::outln!(
                 "| {}{} | {:.3} | {:.3} | ×{:.3} | {:.3} | {:.3} | ×{:.3} |",
                 r.label,
                 if b.same_run {
@@ -431,14 +431,14 @@ pub fn bench(mut args: BenchArgs) -> Result<Outcome> {
             );
         }
     }
-    println!();
-    println!("Each run (cost = recorded run time / unrecorded run time − 1, per pair):");
+    crate::outln!();
+    crate::outln!("Each run (cost = recorded run time / unrecorded run time − 1, per pair):");
     for case in &cases {
-        println!(
+        crate::outln!(
             "  granlog {}",
             case.args(None).join(" ").replace("run --json -q", "run -q")
         );
-        println!(
+        crate::outln!(
             "  granlog {}",
             case.args(Some(std::path::Path::new("bench.mcap")))
                 .join(" ")
@@ -447,12 +447,14 @@ pub fn bench(mut args: BenchArgs) -> Result<Outcome> {
     }
     let mut queue = Vec::new();
     if !args.no_queue {
-        println!();
-        println!("Event queue alone, M operations/s (pop + reschedule, 1 in 4 also a partner):");
+        crate::outln!();
+        crate::outln!(
+            "Event queue alone, M operations/s (pop + reschedule, 1 in 4 also a partner):"
+        );
         for slots in [100_000usize, 1_000_000, 3_000_000] {
             let ours = queue_bench::<EventQueue>(slots, 20_000_000, args.repeats);
             let binary = queue_bench::<BinaryTournament>(slots, 20_000_000, args.repeats);
-            println!(
+            crate::outln!(
                 "  {} slots: 8-ary line tree (used) {ours:.1}, binary tournament tree {binary:.1} (×{:.2})",
                 pretty_count(slots as u64),
                 ours / binary

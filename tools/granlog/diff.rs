@@ -47,7 +47,7 @@ pub fn diff(args: DiffArgs) -> Result<Outcome> {
         ("threshold", args.threshold),
     ] {
         if !(v.is_finite() && v >= 0.0) {
-            return Err(Error::config(
+            return Err(Error::argument(
                 name,
                 format!("must be a finite number >= 0, got {v}"),
             ));
@@ -56,9 +56,9 @@ pub fn diff(args: DiffArgs) -> Result<Outcome> {
     if args.stats {
         let s = diff_stats(&args.a, &args.b, args.threshold)?;
         if args.json {
-            println!("{}", serde_json::to_string_pretty(&s).unwrap());
+            crate::outln!("{}", serde_json::to_string_pretty(&s).unwrap());
         } else {
-            print!("{}", render_stats_diff(&s));
+            crate::out!("{}", render_stats_diff(&s));
         }
         return Ok(if s.equal {
             Outcome::Ok
@@ -75,9 +75,9 @@ pub fn diff(args: DiffArgs) -> Result<Outcome> {
     if args.json {
         let mut v = serde_json::to_value(&report).unwrap();
         v["equal"] = report.equal().into();
-        println!("{}", serde_json::to_string_pretty(&v).unwrap());
+        crate::outln!("{}", serde_json::to_string_pretty(&v).unwrap());
     } else {
-        print!("{}", render_report(&report));
+        crate::out!("{}", render_report(&report));
     }
     Ok(if report.equal() {
         Outcome::Ok

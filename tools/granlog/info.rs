@@ -30,12 +30,12 @@ pub fn info(args: InfoArgs) -> Result<Outcome> {
     })?;
     progress.finish();
     if args.json {
-        println!(
+        crate::outln!(
             "{}",
             serde_json::to_string_pretty(&to_json(&summary)).unwrap()
         );
     } else {
-        print!("{}", render_info(&summary));
+        crate::out!("{}", render_info(&summary));
     }
     Ok(Outcome::Ok)
 }
@@ -49,7 +49,8 @@ fn status(s: &LogSummary) -> String {
                 .trim_matches('"')
         ),
         (None, true, None) => "finalized, but the run's end message is missing".into(),
-        (Some(d), _, _) => format!("NOT FINALIZED: read up to the damage ({d})"),
+        (Some(d), true, _) => format!("DAMAGED: read up to the damage ({d})"),
+        (Some(d), false, _) => format!("NOT FINALIZED: read up to the damage ({d})"),
         (None, false, _) => "NOT FINALIZED: no footer".into(),
     }
 }
@@ -71,6 +72,8 @@ fn to_json(s: &LogSummary) -> Value {
         "seed": start.get("config").and_then(|c| c.get("seed")),
         "messages": s.messages,
         "collisions": s.collisions,
+        "first_collision": s.first_collision,
+        "resumed_from": start.pointer("/derived/resumed_from"),
         "snapshots": s.snapshots,
         "samples": s.samples,
         "time_span": s.time_span,
@@ -143,16 +146,36 @@ fn render_info(s: &LogSummary) -> String {
     }
     let channels: Vec<String> = s.messages.iter().map(|(k, v)| format!("{k} {v}")).collect();
     line("messages", channels.join(", "));
+    if let Some(from) = start.pointer("/derived/resumed_from") {
+        let get = |k: &str| from.get(k).map(|v| v.to_string()).unwrap_or("?".into());
+        line(
+            "resumed",
+            format!(
+                "from {} at its snapshot {} (t = {}, after {} collisions)",
+                get("log"),
+                get("snapshot"),
+                get("time"),
+                get("collisions")
+            ),
+        );
+    }
+    let (first, last) = (s.first_collision, s.first_collision + s.collisions);
+    let cpp = |c: u64| 2.0 * c as f64 / n;
     line(
         "collisions",
-        if n.is_finite() {
-            format!(
+        match (n.is_finite(), first) {
+            (false, _) => s.collisions.to_string(),
+            (true, 0) => format!(
                 "{} ({:.2} collisions per particle, 2C/N)",
                 s.collisions,
-                2.0 * s.collisions as f64 / n
-            )
-        } else {
-            s.collisions.to_string()
+                cpp(s.collisions)
+            ),
+            (true, _) => format!(
+                "{} records, run indices {first}..{last} (2C/N {:.2} to {:.2})",
+                s.collisions,
+                cpp(first),
+                cpp(last)
+            ),
         },
     );
     line("snapshots", s.snapshots.to_string());

@@ -7,6 +7,7 @@
 mod bench;
 mod diff;
 mod info;
+mod out;
 mod recover;
 mod render;
 mod replay;
@@ -76,16 +77,7 @@ fn main() -> ExitCode {
                 let _ = e.print();
                 return ExitCode::SUCCESS;
             }
-            // One line: clap's message up to its usage section, without its prefix.
-            let text = e.render().to_string();
-            let message: Vec<&str> = text
-                .lines()
-                .take_while(|l| !l.starts_with("Usage:") && !l.starts_with("For more"))
-                .map(str::trim)
-                .filter(|l| !l.is_empty() && !l.starts_with("tip:"))
-                .collect();
-            let message = message.join(" ");
-            eprintln!("granlog: {}", message.trim_start_matches("error: "));
+            say(&format!("granlog: {}", one_line(&e.render().to_string())));
             return ExitCode::from(2);
         }
     };
@@ -99,13 +91,49 @@ fn main() -> ExitCode {
         Command::Recover(args) => recover::recover(args),
         Command::Bench(args) => bench::bench(args),
     };
+    // What could not be printed (other than to a closed pipe) is an error too.
+    let result = match (result, out::failure()) {
+        (Ok(_), Some(e)) => Err(granlog::Error::Io {
+            path: "<stdout>".into(),
+            error: std::io::Error::other(e),
+        }),
+        (r, _) => r,
+    };
     match result {
         Ok(Outcome::Ok) => ExitCode::SUCCESS,
         Ok(Outcome::Interrupted(code)) => ExitCode::from(code),
         Ok(Outcome::Failed) => ExitCode::from(1),
         Err(e) => {
-            eprintln!("granlog: {e}");
+            say(&format!("granlog: {e}"));
             ExitCode::from(2)
         }
     }
+}
+
+/// One line on stderr (never a panic, even if stderr is closed).
+pub fn say(line: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "{line}");
+}
+
+/// Clap's message in one line: up to its usage section, its tip (e.g. "a similar
+/// argument exists: '--n'") in brackets, without the "error: " prefix.
+fn one_line(text: &str) -> String {
+    let mut message = Vec::new();
+    let mut tips = Vec::new();
+    for line in text.lines().map(str::trim) {
+        if line.starts_with("Usage:") || line.starts_with("For more") {
+            break;
+        }
+        match line.strip_prefix("tip:") {
+            Some(tip) => tips.push(tip.trim()),
+            None if !line.is_empty() => message.push(line),
+            None => {}
+        }
+    }
+    let mut s = message.join(" ");
+    if !tips.is_empty() {
+        s += &format!(" ({})", tips.join("; "));
+    }
+    s.trim_start_matches("error: ").to_string()
 }

@@ -23,13 +23,13 @@ pub struct RecoverArgs {
 pub fn recover(args: RecoverArgs) -> Result<Outcome> {
     match recover_log(&args.input, &args.output, args.force)? {
         Recovery::AlreadyComplete => {
-            println!(
+            crate::outln!(
                 "{} is complete (finalized, with its end message): nothing to recover",
                 args.input.display()
             );
         }
         Recovery::Recovered(r) => {
-            println!(
+            crate::outln!(
                 "{}: {} collision records (run indices {}..{}), {} snapshots, {} energy samples, \
                  up to t = {}",
                 args.output.display(),
@@ -41,13 +41,13 @@ pub fn recover(args: RecoverArgs) -> Result<Outcome> {
                 r.last_time
             );
             if !r.damage.is_empty() {
-                println!("the unfinished log ends in damage: {}", r.damage);
+                crate::outln!("the unfinished log ends in damage: {}", r.damage);
             }
-            println!("lost: {}", r.lost());
+            crate::outln!("lost: {}", r.lost());
             if r.end_written {
-                println!("end message written: stop_reason recovered");
+                crate::outln!("end message written: stop_reason recovered");
             } else {
-                println!("the run's own end message was there; only the file was unfinished");
+                crate::outln!("the run's own end message was there; only the file was unfinished");
             }
         }
     }

@@ -1,10 +1,10 @@
 //! `granlog replay LOG --at T | --verify`: exact reconstruction from the log alone.
 
-use std::io::Write;
 use std::path::PathBuf;
 
 use clap::Args;
 
+use granlog::output::{OnFailure, Output};
 use granlog::progress::PassProgress;
 use granlog::replay::state_at;
 use granlog::verify::verify_log;
@@ -25,7 +25,7 @@ pub struct ReplayArgs {
     /// reconstruction from the collision records, bit for bit.
     #[arg(long)]
     verify: bool,
-    /// With --at: write the state as CSV (id,x,y,vx,vy) to this file.
+    /// With --at: write the state as CSV (id,x,y,vx,vy) to this file (`-`: stdout).
     #[arg(long, short, value_name = "FILE")]
     out: Option<PathBuf>,
     /// Overwrite --out if it exists.
@@ -39,22 +39,20 @@ pub fn replay(args: ReplayArgs) -> Result<Outcome> {
     }
     let t = args.at.expect("clap requires --at or --verify");
     if !t.is_finite() || t < 0.0 {
-        return Err(Error::config(
+        return Err(Error::argument(
             "at",
             format!("must be a finite time >= 0, got {t}"),
         ));
     }
-    if let Some(out) = &args.out {
-        if out == &args.log {
-            return Err(Error::config(
-                "out",
-                "the output would overwrite the log being read",
-            ));
+    // `-`: the table on stdout; a file: written whole or not at all, never over the log.
+    let to_stdout = args.out.as_deref() == Some(std::path::Path::new("-"));
+    let output = match &args.out {
+        Some(out) if !to_stdout => {
+            granlog::log::refuse_same_file(&args.log, out, "--out")?;
+            Some(Output::create(out, args.force, OnFailure::Remove)?)
         }
-        if out.exists() && !args.force {
-            return Err(Error::OutputExists(out.clone()));
-        }
-    }
+        _ => None,
+    };
     let (config, snap) = state_at(&args.log, t)?;
     let n = snap.vx.len();
     let kinetic: f64 = snap
@@ -64,38 +62,54 @@ pub fn replay(args: ReplayArgs) -> Result<Outcome> {
         .map(|(a, b)| a * a + b * b)
         .sum::<f64>();
     let temperature = config.mass * kinetic / (2.0 * n as f64);
-    println!(
+    let summary = format!(
         "state at t = {t}: N = {n}, after {} collisions ({:.2} collisions per particle, 2C/N), T = {temperature:.9e}",
         snap.collisions,
         2.0 * snap.collisions as f64 / n as f64
     );
-    if let Some(out) = &args.out {
-        let io = |error| Error::Io {
-            path: out.clone(),
-            error,
-        };
-        let mut w = std::io::BufWriter::new(std::fs::File::create(out).map_err(io)?);
-        writeln!(
-            w,
-            "# granlog state at t = {t}, {} collisions; positions wrapped into [0, L), L = {}",
-            snap.collisions,
-            granlog::theory::box_length(config.n, config.eta, config.sigma)
-        )
-        .map_err(io)?;
-        writeln!(w, "id,x,y,vx,vy").map_err(io)?;
-        for k in 0..n {
-            // {:?} prints the shortest text that reads back to the same f64.
-            writeln!(
-                w,
-                "{k},{:?},{:?},{:?},{:?}",
-                snap.x[k], snap.y[k], snap.vx[k], snap.vy[k]
-            )
-            .map_err(io)?;
-        }
-        w.flush().map_err(io)?;
-        println!("wrote {}", out.display());
+    let l = granlog::theory::box_length(config.n, config.eta, config.sigma);
+    let table = csv_table(t, l, &snap);
+    if to_stdout {
+        // The table alone on stdout, the summary on stderr.
+        crate::say(&summary);
+        crate::out!("{table}");
+        return Ok(Outcome::Ok);
+    }
+    crate::outln!("{summary}");
+    if let Some(output) = output {
+        let path = output.path().to_path_buf();
+        std::io::Write::write_all(&mut output.file(), table.as_bytes()).map_err(|error| {
+            Error::Io {
+                path: output.writing_to().to_path_buf(),
+                error,
+            }
+        })?;
+        output.commit()?;
+        crate::outln!("wrote {}", path.display());
     }
     Ok(Outcome::Ok)
+}
+
+/// The state as CSV: a comment line with its time and box, then `id,x,y,vx,vy`, every
+/// number printed so that it reads back to the same f64.
+fn csv_table(t: f64, l: f64, snap: &granlog::log::Snapshot) -> String {
+    use std::fmt::Write as _;
+    let mut w = String::with_capacity(snap.len() * 90 + 200);
+    let _ = writeln!(
+        w,
+        "# granlog state at t = {t}, {} collisions; positions wrapped into [0, L), L = {l}",
+        snap.collisions
+    );
+    let _ = writeln!(w, "id,x,y,vx,vy");
+    for k in 0..snap.len() {
+        // {:?} prints the shortest text that reads back to the same f64.
+        let _ = writeln!(
+            w,
+            "{k},{:?},{:?},{:?},{:?}",
+            snap.x[k], snap.y[k], snap.vx[k], snap.vy[k]
+        );
+    }
+    w
 }
 
 fn verify(args: &ReplayArgs) -> Result<Outcome> {
@@ -106,21 +120,30 @@ fn verify(args: &ReplayArgs) -> Result<Outcome> {
     progress.finish();
     match &v.mismatch {
         Some(m) => {
-            println!(
+            crate::outln!(
                 "MISMATCH after {} collision records replayed: {m}",
-                v.collisions
+                v.records
             );
             Ok(Outcome::Failed)
         }
         None => {
-            println!(
+            crate::outln!(
                 "verified: {} collision records replayed; {} snapshots and {} energy samples reproduced bit for bit",
-                v.collisions,
+                v.records,
                 v.snapshots.saturating_sub(1),
                 v.samples
             );
+            crate::outln!(
+                "  and{} the sample times and snapshot marks recomputed from the config, the end \
+                 message and the file's own counts",
+                if v.initial_state_regenerated {
+                    " the initial state drawn again from the seed,"
+                } else {
+                    ""
+                }
+            );
             if !v.summary.complete() {
-                println!(
+                crate::outln!(
                     "note: the log is not complete ({}); verified what it holds",
                     v.summary
                         .damage

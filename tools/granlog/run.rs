@@ -7,8 +7,9 @@ use std::time::Instant;
 
 use clap::{Args, ValueEnum};
 
-use granlog::log::{read_log, Flow, Recorder};
+use granlog::log::{read_log, refuse_same_file, Flow, Recorder};
 use granlog::observer::{RunEnd, StopReason};
+use granlog::output::{partial_path, OnFailure, Output};
 use granlog::progress::{render_duration, Progress};
 use granlog::restitution::Law;
 use granlog::run::{Control, Simulation};
@@ -51,48 +52,57 @@ pub struct RunArgs {
     /// Print the resulting config as JSON and exit.
     #[arg(long)]
     print_config: bool,
-    /// Seed of the random initial state.
+    /// Seed of the random initial state [default: 1].
     #[arg(long)]
     seed: Option<u64>,
-    /// Number of disks N.
+    /// Number of disks N [default: 10000].
     #[arg(long)]
     n: Option<u64>,
-    /// Packing fraction eta.
+    /// Packing fraction eta = pi sigma^2 N / (4 L^2) [default: 0.1].
     #[arg(long)]
     eta: Option<f64>,
-    /// Initial temperature T0.
+    /// Initial temperature T0 [default: 1].
     #[arg(long)]
     t0: Option<f64>,
-    /// Restitution law.
+    /// Restitution law [default: step].
     #[arg(long, value_enum)]
     law: Option<LawName>,
-    /// Coefficient of restitution: eps for constant, eps* for step.
+    /// Coefficient of restitution: eps for constant, eps* for step [default: 0.6].
     #[arg(long)]
     eps: Option<f64>,
-    /// Threshold impact speed g* of the step law.
+    /// Threshold impact speed g* of the step law [default: 0.1].
     #[arg(long)]
     g_star: Option<f64>,
-    /// Material parameter beta of the viscoelastic law.
+    /// Material parameter beta of the viscoelastic law (no default: required by it).
     #[arg(long)]
     beta: Option<f64>,
-    /// TC-model duration for the constant law.
+    /// TC-model duration t_c for the constant law [default: none].
     #[arg(long)]
     tc: Option<f64>,
-    /// Stop at this many collisions per particle (2C/N).
+    /// Stop at this many collisions per particle, 2C/N [default: 200].
     #[arg(long)]
     until_cpp: Option<f64>,
-    /// Stop at this simulated time.
+    /// Stop at this simulated time [default: none].
     #[arg(long)]
     until_time: Option<f64>,
-    /// Stop once the temperature falls below this.
+    /// Stop once the temperature falls below this [default: none].
     #[arg(long)]
     t_floor: Option<f64>,
-    /// Stop after this many seconds of wall time.
+    /// Stop after this many seconds of wall time [default: none].
     #[arg(long)]
     wall_limit: Option<f64>,
-    /// Snapshot every this many collisions per particle.
+    /// Snapshot every this many collisions per particle, 2C/N [default: 50].
     #[arg(long)]
     snapshot_every_cpp: Option<f64>,
+    /// Spacing of the linear energy-sample grid, or `none` [default: 10].
+    #[arg(long, value_name = "DT|none", value_parser = parse_spacing)]
+    sample_dt: Option<Spacing>,
+    /// Points per decade of the logarithmic energy-sample grid, or `none` [default: 20].
+    #[arg(long, value_name = "K|none", value_parser = parse_spacing)]
+    samples_per_decade: Option<Spacing>,
+    /// First time of the logarithmic energy-sample grid [default: 0.01].
+    #[arg(long, value_name = "T")]
+    log_t_min: Option<f64>,
     /// No progress line.
     #[arg(long, short)]
     quiet: bool,
@@ -104,6 +114,19 @@ pub struct RunArgs {
     /// ends the run (log finalized, exit 1). The log is the same as without checks.
     #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..))]
     check_every: Option<u64>,
+}
+
+/// A grid spacing given on the command line: a number, or `none` for no such grid.
+#[derive(Clone, Copy, Debug)]
+pub struct Spacing(Option<f64>);
+
+fn parse_spacing(text: &str) -> std::result::Result<Spacing, String> {
+    if text.eq_ignore_ascii_case("none") || text.eq_ignore_ascii_case("null") {
+        return Ok(Spacing(None));
+    }
+    text.parse::<f64>()
+        .map(|x| Spacing(Some(x)))
+        .map_err(|_| format!("'{text}' is neither a number nor none"))
 }
 
 fn law_from_args(args: &RunArgs, current: Law) -> Result<Law> {
@@ -220,13 +243,7 @@ fn config_of_log(log: &std::path::Path) -> Result<Config> {
 fn build_config(args: &RunArgs) -> Result<Config> {
     let mut c = match (&args.config, args.from.as_ref().or(args.resume.as_ref())) {
         (_, Some(log)) => config_of_log(log)?,
-        (Some(path), None) => {
-            let text = std::fs::read_to_string(path).map_err(|error| Error::Io {
-                path: path.clone(),
-                error,
-            })?;
-            Config::from_json(&text, &path.display().to_string())?
-        }
+        (Some(path), None) => Config::from_file(path)?,
         (None, None) => Config::default(),
     };
     if let Some(v) = args.seed {
@@ -265,6 +282,24 @@ fn build_config(args: &RunArgs) -> Result<Config> {
     if let Some(v) = args.snapshot_every_cpp {
         c.record.snapshot_every_cpp = Some(v);
     }
+    if let Some(Spacing(v)) = args.sample_dt {
+        c.record.sample_dt = v;
+    }
+    if let Some(Spacing(v)) = args.samples_per_decade {
+        c.record.samples_per_decade = match v {
+            None => None,
+            Some(k) if k.fract() == 0.0 && (1.0..=1000.0).contains(&k) => Some(k as u32),
+            Some(k) => {
+                return Err(Error::config(
+                    "record.samples_per_decade",
+                    format!("must be a whole number in [1, 1000], got {k}"),
+                ))
+            }
+        };
+    }
+    if let Some(v) = args.log_t_min {
+        c.record.log_t_min = v;
+    }
     c.validate()?;
     Ok(c)
 }
@@ -280,19 +315,13 @@ fn memory_available() -> Option<u64> {
 pub fn run(args: RunArgs) -> Result<Outcome> {
     let config = build_config(&args)?;
     if args.print_config {
-        println!("{}", config.to_json_pretty());
+        crate::outln!("{}", config.to_json_pretty());
         return Ok(Outcome::Ok);
     }
-    if let Some(input) = args.from.as_ref().or(args.resume.as_ref()) {
-        if granlog::log::same_file(input, &args.out) && !args.no_record {
-            return Err(Error::config(
-                "out",
-                format!(
-                    "the output would overwrite the log being read ({}); give another --out",
-                    input.display()
-                ),
-            ));
-        }
+    if let (Some(input), false) = (args.from.as_ref().or(args.resume.as_ref()), args.no_record) {
+        // Neither the log nor its partial file may be the one being read.
+        refuse_same_file(input, &args.out, "the output log")?;
+        refuse_same_file(input, &partial_path(&args.out), "the output log")?;
     }
     if let Some(available) = memory_available() {
         let needed = config.memory_estimate();
@@ -308,11 +337,23 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
             ));
         }
     }
+    // The output is made (and locked) before the set-up, which can take a while: an
+    // existing, unwritable or busy output is refused at once.
+    let output = match args.no_record {
+        true => None,
+        false => Some(Output::create(&args.out, args.force, OnFailure::Keep)?),
+    };
+    if !args.quiet {
+        for w in config.warnings() {
+            crate::say(&format!("granlog: warning: {w}"));
+        }
+    }
     let control = Control {
         check_every: args.check_every,
         ..Control::default()
     };
     install_signal_handlers(&control);
+    let setup = SetupWatch::start(&control, output.as_ref().map(|o| o.writing_to()));
     let started = Instant::now();
     let sim = match &args.resume {
         None => Simulation::new(&config)?,
@@ -335,23 +376,34 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
             Simulation::resume(&config, &log.display().to_string(), &snap, dissipated)?
         }
     };
-    let setup = started.elapsed().as_secs_f64();
+    let first = sim.engine().counters().collisions;
+    setup.finish();
+    let setup_seconds = started.elapsed().as_secs_f64();
     let progress = Progress::new(
         !args.quiet && !args.json && std::io::stderr().is_terminal(),
         !args.quiet,
     );
-    let end = if args.no_record {
-        sim.run(&mut (progress, ()), &control)?
-    } else {
-        let recorder = Recorder::create(&args.out, args.force)?;
-        sim.run(&mut (recorder, progress), &control)?
+    let end = match output {
+        None => sim.run(&mut (progress, ()), &control)?,
+        Some(output) => {
+            let recorder = Recorder::new(output)?;
+            sim.run(&mut (recorder, progress), &control)?
+        }
     };
     let wall = started.elapsed().as_secs_f64();
     let log = (!args.no_record).then_some(args.out.as_path());
+    let done = Done {
+        config: &config,
+        end: &end,
+        first,
+        setup: setup_seconds,
+        wall,
+        log,
+    };
     if args.json {
-        println!("{}", summary_json(&config, &end, setup, wall, log));
+        crate::outln!("{}", done.json());
     } else {
-        print!("{}", render_summary(&config, &end, wall, log));
+        crate::out!("{}", done.render());
     }
     match end.stop_reason {
         StopReason::Interrupted => Ok(Outcome::Interrupted(
@@ -363,10 +415,10 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
         )),
         StopReason::CheckFailed => {
             let failure = end.checks.as_ref().and_then(|c| c.failure.clone());
-            eprintln!(
+            crate::say(&format!(
                 "granlog: check failed: {}; the log holds everything up to there",
                 failure.unwrap_or_default()
-            );
+            ));
             Ok(Outcome::Failed)
         }
         StopReason::InelasticCollapse => Err(Error::Physics(format!(
@@ -375,6 +427,43 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
             end.t
         ))),
         _ => Ok(Outcome::Ok),
+    }
+}
+
+/// Watches for SIGINT / SIGTERM during the set-up (the initial placement, the first
+/// predictions, or replaying the log a run resumes), which can take half a minute for
+/// millions of disks: nothing is recorded yet, so the process ends at once, and the
+/// output's (empty) partial file is removed.
+struct SetupWatch {
+    in_setup: Arc<std::sync::Mutex<bool>>,
+}
+
+impl SetupWatch {
+    fn start(control: &Control, partial: Option<&std::path::Path>) -> SetupWatch {
+        let in_setup = Arc::new(std::sync::Mutex::new(true));
+        let (flag, watching) = (Arc::clone(&control.interrupt), Arc::clone(&in_setup));
+        let partial = partial.map(std::path::Path::to_path_buf);
+        std::thread::spawn(move || loop {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+            let still = watching.lock().unwrap_or_else(|p| p.into_inner());
+            if !*still {
+                return;
+            }
+            let signal = flag.load(std::sync::atomic::Ordering::Relaxed);
+            if signal != 0 {
+                if let Some(p) = &partial {
+                    let _ = std::fs::remove_file(p);
+                }
+                crate::say("granlog: interrupted during the set-up; nothing was recorded");
+                std::process::exit(128 + signal as i32);
+            }
+        });
+        SetupWatch { in_setup }
+    }
+
+    /// The set-up is over: from here a signal ends the run with a finalized log.
+    fn finish(self) {
+        *self.in_setup.lock().unwrap_or_else(|p| p.into_inner()) = false;
     }
 }
 
@@ -412,94 +501,122 @@ fn render_bytes(b: u64) -> String {
     }
 }
 
-/// The summary as JSON: counts, times (setup = placement and first predictions; run = the
-/// event loop with recording and finalizing), log size and peak memory.
-fn summary_json(
-    config: &Config,
-    end: &RunEnd,
+/// What a run did, for its summary.
+struct Done<'a> {
+    config: &'a Config,
+    end: &'a RunEnd,
+    /// Collisions before the run (a resumed run's predecessor's).
+    first: u64,
+    /// Seconds of set-up (placement and first predictions, or the resumed log's replay).
     setup: f64,
+    /// Seconds in all.
     wall: f64,
-    log: Option<&std::path::Path>,
-) -> String {
-    let run = (wall - setup).max(1e-9);
-    let log_bytes = log.and_then(|p| std::fs::metadata(p).ok()).map(|m| m.len());
-    let rss = peak_rss();
-    serde_json::json!({
-        "n": config.n,
-        "eta": config.eta,
-        "law": config.restitution.name(),
-        "recorded": log.is_some(),
-        "collisions": end.collisions,
-        "events": end.events,
-        "cell_crossings": end.cell_crossings,
-        "invalidated": end.invalidated,
-        "stop_reason": end.stop_reason,
-        "t": end.t,
-        "temperature": end.temperature,
-        "setup_seconds": setup,
-        "run_seconds": run,
-        "collisions_per_second": end.collisions as f64 / run,
-        "events_per_second": end.events as f64 / run,
-        "log_bytes": log_bytes,
-        "bytes_per_collision": log_bytes.map(|b| b as f64 / end.collisions.max(1) as f64),
-        "peak_rss_bytes": rss,
-        "peak_rss_per_disk": rss.map(|b| b as f64 / config.n as f64),
-    })
-    .to_string()
+    log: Option<&'a std::path::Path>,
 }
 
-fn render_summary(
-    config: &Config,
-    end: &RunEnd,
-    wall: f64,
-    log: Option<&std::path::Path>,
-) -> String {
-    let n = config.n as f64;
-    let mut s = format!(
-        "{} collisions ({:.2} collisions per particle, 2C/N), {} events in {}: {:.3} M collisions/s\n",
-        end.collisions,
-        2.0 * end.collisions as f64 / n,
-        end.events,
-        render_duration(wall),
-        end.collisions as f64 / wall.max(1e-9) / 1e6,
-    );
-    s += &format!(
-        "stopped: {} at t = {:.6}; final T = {:.6e}; energy dissipated {:.6e}\n",
-        serde_json::to_string(&end.stop_reason)
-            .unwrap()
-            .trim_matches('"'),
-        end.t,
-        end.temperature,
-        end.dissipated,
-    );
-    if let Some(path) = log {
-        let size = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
-        s += &format!(
-            "log {}: {}, {:.2} bytes per collision, {} snapshots, {} energy samples\n",
-            path.display(),
-            render_bytes(size),
-            size as f64 / (end.collisions.max(1)) as f64,
-            end.snapshots,
-            end.samples,
-        );
+impl Done<'_> {
+    /// Collisions this run simulated (and, recorded, wrote).
+    fn collisions(&self) -> u64 {
+        self.end.collisions - self.first
     }
-    if let Some(checks) = &end.checks {
-        s += &format!(
-            "checks: {} passed (every {} collisions and at the end): closest pair {:.12} diameters, \
-             energy error {:.2e}, momentum error {:.2e}\n",
-            checks.passed,
-            checks.every,
-            checks.min_distance,
-            checks.max_energy_error,
-            checks.max_momentum_error
-        );
+
+    fn log_bytes(&self) -> Option<u64> {
+        self.log
+            .and_then(|p| std::fs::metadata(p).ok())
+            .map(|m| m.len())
     }
-    if let Some(rss) = peak_rss() {
-        s += &format!(
-            "peak memory {} ({:.0} bytes per disk)\n",
-            render_bytes(rss),
-            rss as f64 / n
-        );
+
+    /// The summary as JSON: counts, times (setup = placement and first predictions; run =
+    /// the event loop with recording and finalizing), log size and peak memory.
+    /// `collisions` are this run's; `collisions_total` the run's count since t = 0.
+    fn json(&self) -> String {
+        let (config, end) = (self.config, self.end);
+        let run = (self.wall - self.setup).max(1e-9);
+        let log_bytes = self.log_bytes();
+        let rss = peak_rss();
+        serde_json::json!({
+            "n": config.n,
+            "eta": config.eta,
+            "law": config.restitution.name(),
+            "recorded": self.log.is_some(),
+            "collisions": self.collisions(),
+            "collisions_total": end.collisions,
+            "events": end.events,
+            "cell_crossings": end.cell_crossings,
+            "invalidated": end.invalidated,
+            "stop_reason": end.stop_reason,
+            "t": end.t,
+            "temperature": end.temperature,
+            "setup_seconds": self.setup,
+            "run_seconds": run,
+            "collisions_per_second": self.collisions() as f64 / run,
+            "events_per_second": end.events as f64 / run,
+            "log_bytes": log_bytes,
+            "bytes_per_collision": log_bytes.map(|b| b as f64 / self.collisions().max(1) as f64),
+            "peak_rss_bytes": rss,
+            "peak_rss_per_disk": rss.map(|b| b as f64 / config.n as f64),
+        })
+        .to_string()
     }
-    s
+
+    fn render(&self) -> String {
+        let (config, end) = (self.config, self.end);
+        let n = config.n as f64;
+        let cpp = |c: u64| 2.0 * c as f64 / n;
+        let span = if self.first > 0 {
+            format!(
+                "2C/N {:.2} to {:.2}, resumed",
+                cpp(self.first),
+                cpp(end.collisions)
+            )
+        } else {
+            format!("{:.2} collisions per particle, 2C/N", cpp(end.collisions))
+        };
+        let mut s = format!(
+            "{} collisions ({span}), {} events in {}: {:.3} M collisions/s\n",
+            self.collisions(),
+            end.events,
+            render_duration(self.wall),
+            self.collisions() as f64 / self.wall.max(1e-9) / 1e6,
+        );
+        s += &format!(
+            "stopped: {} at t = {:.6}; final T = {:.6e}; energy dissipated {:.6e}\n",
+            serde_json::to_string(&end.stop_reason)
+                .unwrap()
+                .trim_matches('"'),
+            end.t,
+            end.temperature,
+            end.dissipated,
+        );
+        if let Some(path) = self.log {
+            let size = self.log_bytes().unwrap_or(0);
+            s += &format!(
+                "log {}: {}, {:.2} bytes per collision, {} snapshots, {} energy samples\n",
+                path.display(),
+                render_bytes(size),
+                size as f64 / (self.collisions().max(1)) as f64,
+                end.snapshots,
+                end.samples,
+            );
+        }
+        if let Some(checks) = &end.checks {
+            s += &format!(
+                "checks: {} passed (every {} collisions and at the end): closest pair {:.12} diameters, \
+                 energy error {:.2e}, momentum error {:.2e}\n",
+                checks.passed,
+                checks.every,
+                checks.min_distance,
+                checks.max_energy_error,
+                checks.max_momentum_error
+            );
+        }
+        if let Some(rss) = peak_rss() {
+            s += &format!(
+                "peak memory {} ({:.0} bytes per disk)\n",
+                render_bytes(rss),
+                rss as f64 / n
+            );
+        }
+        s
+    }
 }

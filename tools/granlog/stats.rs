@@ -39,10 +39,10 @@ pub struct StatsArgs {
 
 pub fn stats(args: StatsArgs) -> Result<Outcome> {
     if args.bins_per_decade == 0 || args.bins_per_decade > 1000 {
-        return Err(Error::config("bins-per-decade", "must lie in [1, 1000]"));
+        return Err(Error::argument("bins-per-decade", "must lie in [1, 1000]"));
     }
     if !(args.cluster_cutoff.is_finite() && args.cluster_cutoff >= 1.0) {
-        return Err(Error::config(
+        return Err(Error::argument(
             "cluster-cutoff",
             "must be a finite number >= 1",
         ));
@@ -61,7 +61,7 @@ pub fn stats(args: StatsArgs) -> Result<Outcome> {
     let mut stats = stats;
     for &t in &args.times {
         if !(t.is_finite() && t >= 0.0) {
-            return Err(Error::config(
+            return Err(Error::argument(
                 "times",
                 format!("must be finite times >= 0, got {t}"),
             ));
@@ -76,14 +76,14 @@ pub fn stats(args: StatsArgs) -> Result<Outcome> {
         write_csv(dir, &stats)?;
     }
     if args.json {
-        println!(
+        crate::outln!(
             "{}",
             serde_json::to_string_pretty(&stats).expect("stats serialise")
         );
     } else {
-        print!("{}", render_stats(&args.log, &stats));
+        crate::out!("{}", render_stats(&args.log, &stats));
         if let Some(dir) = &args.csv {
-            println!("CSV tables written to {}", dir.display());
+            crate::outln!("CSV tables written to {}", dir.display());
         }
     }
     Ok(Outcome::Ok)
