@@ -31,23 +31,84 @@ pub struct DiffOptions {
     pub ignore: BTreeSet<String>,
 }
 
+/// Fields `--ignore` takes besides the `/run` keys: the collision columns, the energy
+/// samples' fields, the snapshots' header fields and columns, and every message's times.
+pub const FIELDS: [&str; 24] = [
+    "t",
+    "i",
+    "j",
+    "g",
+    "eps",
+    "grid",
+    "temperature",
+    "kinetic_energy",
+    "collisions",
+    "collisions_per_particle",
+    "dissipated",
+    "momentum",
+    "events",
+    "time",
+    "index",
+    "x",
+    "y",
+    "vx",
+    "vy",
+    "x_ref",
+    "y_ref",
+    "t_ref",
+    "n_coll",
+    "log_time",
+];
+
 impl DiffOptions {
-    /// Whether the `/run` key `key` (dotted) is left out, itself or through a parent.
+    /// Whether the `/run` key `key` (dotted, under its message's type: `start.config.seed`)
+    /// is left out, itself or through a parent, named with its type (`start.config.seed`)
+    /// or without (`config.seed`).
     fn ignores_key(&self, key: &str) -> bool {
-        let mut k = key;
-        loop {
-            if self.ignore.contains(k) {
-                return true;
+        let untyped = key.split_once('.').map(|(_, rest)| rest);
+        [Some(key), untyped].into_iter().flatten().any(|key| {
+            let mut k = key;
+            loop {
+                if self.ignore.contains(k) {
+                    return true;
+                }
+                match k.rfind('.') {
+                    Some(at) => k = &k[..at],
+                    None => return false,
+                }
             }
-            match k.rfind('.') {
-                Some(at) => k = &k[..at],
-                None => return false,
-            }
-        }
+        })
     }
 
+    /// The `--ignore` names that are no field and no `/run` key of either log (`keys`:
+    /// every flattened `/run` key seen).
+    fn unknown_ignores(&self, keys: &BTreeSet<String>) -> Vec<String> {
+        let names_a_key = |name: &str| {
+            keys.iter().any(|k| {
+                let untyped = k.split_once('.').map_or("", |(_, rest)| rest);
+                [k.as_str(), untyped].iter().any(|k| {
+                    *k == name || (k.starts_with(name) && k[name.len()..].starts_with('.'))
+                })
+            })
+        };
+        self.ignore
+            .iter()
+            .filter(|f| !FIELDS.contains(&f.as_str()) && f.as_str() != "publish_time")
+            .filter(|f| !names_a_key(f))
+            .cloned()
+            .collect()
+    }
+
+    /// Whether two values are equal within the tolerances: at zero tolerance, the same
+    /// bits (so −0.0 and 0.0 differ, and a NaN equals itself).
     fn close(&self, a: f64, b: f64) -> bool {
-        a.to_bits() == b.to_bits() || (a - b).abs() <= self.abs.max(self.rel * a.abs().max(b.abs()))
+        if a.to_bits() == b.to_bits() {
+            return true;
+        }
+        if self.rel == 0.0 && self.abs == 0.0 {
+            return false;
+        }
+        (a - b).abs() <= self.abs.max(self.rel * a.abs().max(b.abs()))
     }
 }
 
@@ -92,6 +153,8 @@ pub struct DiffReport {
     pub differing_samples: (u64, Option<String>),
     /// Snapshots that differ, and the first one's description.
     pub differing_snapshots: (u64, Option<String>),
+    /// Messages whose log or publish times differ, and the first one's description.
+    pub differing_times: (u64, Option<String>),
 }
 
 impl DiffReport {
@@ -103,12 +166,15 @@ impl DiffReport {
             && self.first_divergence.is_none()
             && self.differing_samples.0 == 0
             && self.differing_snapshots.0 == 0
+            && self.differing_times.0 == 0
     }
 }
 
 /// An owned message, as it crosses the thread.
 struct Owned {
     topic: Topic,
+    log_time: u64,
+    publish_time: u64,
     data: Vec<u8>,
 }
 
@@ -121,6 +187,8 @@ fn stream(path: &Path) -> (Receiver<Owned>, std::thread::JoinHandle<Result<LogSu
         read_log(&path, |msg| {
             let sent = tx.send(Owned {
                 topic: msg.topic,
+                log_time: msg.log_time,
+                publish_time: msg.publish_time,
                 data: msg.data.to_vec(),
             });
             // The receiver hung up: the comparison is over.
@@ -193,6 +261,35 @@ impl Pending {
 struct Records {
     batch: CollisionBatch,
     at: usize,
+    /// The log and publish times of the batch's message.
+    times: (u64, u64),
+}
+
+/// Counts a difference in the log or publish times of two matched messages.
+fn compare_times(
+    report: &mut DiffReport,
+    options: &DiffOptions,
+    what: &dyn Fn() -> String,
+    a: (u64, u64),
+    b: (u64, u64),
+) {
+    let (log, publish) = (
+        !options.ignore.contains("log_time") && a.0 != b.0,
+        !options.ignore.contains("publish_time") && a.1 != b.1,
+    );
+    if log || publish {
+        report.differing_times.0 += 1;
+        report.differing_times.1.get_or_insert_with(|| {
+            format!(
+                "{}: log_time {} vs {}, publish_time {} vs {} (ns)",
+                what(),
+                a.0,
+                b.0,
+                a.1,
+                b.1
+            )
+        });
+    }
 }
 
 /// Compares logs `a` and `b` event by event.
@@ -209,12 +306,21 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
     let mut b_records = 0u64;
     let mut a_records = 0u64;
     let bad_a = |m: String| Error::bad_log(a, m);
+    let mut run_keys: BTreeSet<String> = BTreeSet::new();
     let summary_b = read_log(b, |msg| {
         let bad_b = |m: String| Error::bad_log(b, m);
+        let times_b = (msg.log_time, msg.publish_time);
         match msg.topic {
             Topic::Run => {
                 let vb = msg.run().map_err(bad_b)?;
                 if let Some(ma) = pending.next(&rx, Topic::Run) {
+                    compare_times(
+                        &mut report,
+                        options,
+                        &|| "/run message".into(),
+                        (ma.log_time, ma.publish_time),
+                        times_b,
+                    );
                     let va: Value =
                         serde_json::from_slice(&ma.data).map_err(|e| bad_a(e.to_string()))?;
                     // Keys under the message's type: start.config.seed, end.t, …
@@ -228,6 +334,7 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                     flatten(&kind(&va), &va, &mut fa);
                     flatten(&kind(&vb), &vb, &mut fb);
                     let keys: BTreeSet<&String> = fa.keys().chain(fb.keys()).collect();
+                    run_keys.extend(keys.iter().map(|k| (*k).clone()));
                     for k in keys {
                         if options.ignores_key(k) {
                             continue;
@@ -254,6 +361,7 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                             Some(m) => {
                                 ra.batch = CollisionBatch::decode(&m.data).map_err(bad_a)?;
                                 ra.at = 0;
+                                ra.times = (m.log_time, m.publish_time);
                             }
                             None => a_done = true,
                         }
@@ -304,12 +412,29 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                         }
                     }
                 }
+                // Batches of the same records: their message times too.
+                if !a_done && !bb.is_empty() && ra.batch.first_index == bb.first_index {
+                    compare_times(
+                        &mut report,
+                        options,
+                        &|| format!("collision batch from record {}", bb.first_index),
+                        ra.times,
+                        times_b,
+                    );
+                }
             }
             Topic::Energy => {
                 let sb = msg.energy().map_err(bad_b)?;
                 if let Some(ma) = pending.next(&rx, Topic::Energy) {
                     let sa: EnergySample =
                         serde_json::from_slice(&ma.data).map_err(|e| bad_a(e.to_string()))?;
+                    compare_times(
+                        &mut report,
+                        options,
+                        &|| format!("energy sample at t = {}", sa.t),
+                        (ma.log_time, ma.publish_time),
+                        times_b,
+                    );
                     if let Some(what) = sample_difference(&sa, &sb, options) {
                         report.differing_samples.0 += 1;
                         report.differing_samples.1.get_or_insert(what);
@@ -320,6 +445,13 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                 let sb = msg.snapshot().map_err(bad_b)?;
                 if let Some(ma) = pending.next(&rx, Topic::Snapshots) {
                     let sa = Snapshot::decode(&ma.data).map_err(bad_a)?;
+                    compare_times(
+                        &mut report,
+                        options,
+                        &|| format!("snapshot {}", sa.index),
+                        (ma.log_time, ma.publish_time),
+                        times_b,
+                    );
                     if let Some(what) = snapshot_difference(&sa, &sb, options) {
                         report.differing_snapshots.0 += 1;
                         report.differing_snapshots.1.get_or_insert(what);
@@ -351,6 +483,18 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                 format!("damaged ({damage}); diff compares whole logs (granlog info says more)"),
             ));
         }
+    }
+    let unknown = options.unknown_ignores(&run_keys);
+    if !unknown.is_empty() {
+        return Err(Error::argument(
+            "ignore",
+            format!(
+                "no such field: {}; the fields are {}, and the /run keys such as config.seed \
+                 or end.events",
+                unknown.join(", "),
+                FIELDS.join(", ") + ", publish_time"
+            ),
+        ));
     }
     report.collisions = (a_records, b_records);
     if report.first_divergence.is_none() && a_records != b_records {
@@ -437,6 +581,9 @@ fn snapshot_difference(a: &Snapshot, b: &Snapshot, o: &DiffOptions) -> Option<St
             "{head}: after {} collisions vs {}",
             a.collisions, b.collisions
         ));
+    }
+    if !o.ignore.contains("index") && a.index != b.index {
+        return Some(format!("{head}: index {} vs {}", a.index, b.index));
     }
     let cols: [(&str, &[f64], &[f64]); 7] = [
         ("x", &a.x, &b.x),

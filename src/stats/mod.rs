@@ -134,8 +134,10 @@ pub struct Stats {
     pub collisions: Vec<CollisionBin>,
     /// Impact speed distribution.
     pub impact_speeds: ImpactSpeeds,
-    /// Per snapshot.
+    /// Per snapshot (those chosen by [`StatsOptions::marks_cpp`]).
     pub snapshots: Vec<SnapshotStats>,
+    /// Collisions per particle of every snapshot in the log, chosen or not.
+    pub snapshot_cpp: Vec<f64>,
     /// Collision records read.
     pub records: u64,
     /// Whether the log is complete.
@@ -184,6 +186,26 @@ impl Bins {
     }
 }
 
+/// How far from a mark (in collisions per particle) a snapshot may lie and still answer
+/// it: half the snapshot spacing (any snapshot, if the run took only the first and last).
+pub fn mark_tolerance(c: &Config) -> f64 {
+    0.5 * c.record.snapshot_every_cpp.unwrap_or(f64::INFINITY)
+}
+
+/// Whether a snapshot at `cpp` collisions per particle answers `mark`.
+pub fn near_mark(mark: f64, cpp: f64, tolerance: f64) -> bool {
+    (mark - cpp).abs() <= tolerance
+}
+
+/// The marks that no snapshot (at `cpp` collisions per particle each) answers.
+pub fn unmatched_marks(marks: &[f64], cpp: &[f64], tolerance: f64) -> Vec<f64> {
+    marks
+        .iter()
+        .copied()
+        .filter(|&m| !cpp.iter().any(|&c| near_mark(m, c, tolerance)))
+        .collect()
+}
+
 /// Velocity and clustering statistics of one state (a recorded snapshot, or one rebuilt
 /// by [`crate::replay::state_at`]).
 pub fn state_stats(c: &Config, snap: &Snapshot, options: &StatsOptions) -> SnapshotStats {
@@ -216,6 +238,7 @@ pub fn log_stats(
     let mut config: Option<Config> = None;
     let mut samples: Vec<EnergySample> = Vec::new();
     let mut snapshots: Vec<SnapshotStats> = Vec::new();
+    let mut snapshot_cpp: Vec<f64> = Vec::new();
     // T from the records: the kinetic energy of the last energy sample reached (by its
     // collision count), less the losses of the records since. Re-anchored at every
     // sample, the sum never loses the precision of a gas cooled by many decades.
@@ -251,13 +274,13 @@ pub fn log_stats(
                 let snap = msg.snapshot().map_err(bad)?;
                 let n = c.n as f64;
                 let cpp = 2.0 * snap.collisions as f64 / n;
-                // A mark selects the snapshots within half a snapshot spacing of it.
-                let tolerance = 0.5 * c.record.snapshot_every_cpp.unwrap_or(f64::INFINITY);
+                snapshot_cpp.push(cpp);
+                let tolerance = mark_tolerance(c);
                 let wanted = options.marks_cpp.is_empty()
                     || options
                         .marks_cpp
                         .iter()
-                        .any(|&m| (m - cpp).abs() <= tolerance);
+                        .any(|&m| near_mark(m, cpp, tolerance));
                 if wanted {
                     snapshots.push(state_stats(c, &snap, options));
                 }
@@ -432,6 +455,7 @@ pub fn log_stats(
         collisions,
         impact_speeds,
         snapshots,
+        snapshot_cpp,
         records,
         complete: summary.complete(),
         config,

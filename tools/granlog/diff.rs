@@ -28,7 +28,9 @@ pub struct DiffArgs {
     #[arg(long = "abs", default_value_t = 0.0)]
     abs_tol: f64,
     /// Fields to leave out (repeatable): collision fields t, i, j, g, eps; sample fields
-    /// such as events; snapshot columns; metadata keys such as version or config.seed.
+    /// such as events; snapshot fields such as index or x; message times log_time and
+    /// publish_time; /run keys such as config.seed, start.version or end.events (a key
+    /// leaves out everything below it). An unknown name is refused.
     #[arg(long, value_name = "FIELD")]
     ignore: Vec<String>,
     /// Compare statistically (for runs that are not event-identical, e.g. other seeds):
@@ -144,6 +146,9 @@ fn render_report(r: &DiffReport) -> String {
     }
     if let (n, Some(first)) = &r.differing_snapshots {
         let _ = writeln!(o, "{n} snapshots differ; first: {first}");
+    }
+    if let (n, Some(first)) = &r.differing_times {
+        let _ = writeln!(o, "{n} messages differ in their times; first: {first}");
     }
     if r.equal() {
         let _ = writeln!(

@@ -49,6 +49,12 @@ enum Command {
     Recover(recover::RecoverArgs),
     /// Measure speed, log size and memory (several runs per case, medians).
     Bench(bench::BenchArgs),
+    /// Print a shell completion script (e.g. `granlog completions bash >
+    /// ~/.local/share/bash-completion/completions/granlog`).
+    Completions {
+        /// The shell.
+        shell: clap_complete::Shell,
+    },
 }
 
 /// How a command ended.
@@ -90,6 +96,13 @@ fn main() -> ExitCode {
         Command::Diff(args) => diff::diff(args),
         Command::Recover(args) => recover::recover(args),
         Command::Bench(args) => bench::bench(args),
+        Command::Completions { shell } => {
+            let mut script = Vec::new();
+            let mut command = <Cli as clap::CommandFactory>::command();
+            clap_complete::generate(shell, &mut command, "granlog", &mut script);
+            out::write(&String::from_utf8_lossy(&script));
+            Ok(Outcome::Ok)
+        }
     };
     // What could not be printed (other than to a closed pipe) is an error too.
     let result = match (result, out::failure()) {

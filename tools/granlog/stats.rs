@@ -59,6 +59,32 @@ pub fn stats(args: StatsArgs) -> Result<Outcome> {
     })?;
     progress.finish();
     let mut stats = stats;
+    if !args.marks.is_empty() {
+        let tolerance = granlog::stats::mark_tolerance(&stats.config);
+        let missing = granlog::stats::unmatched_marks(&args.marks, &stats.snapshot_cpp, tolerance);
+        if !missing.is_empty() {
+            let list = |v: &[f64]| {
+                v.iter()
+                    .map(|x| format!("{x}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            };
+            let cpps: Vec<f64> = stats
+                .snapshot_cpp
+                .iter()
+                .map(|c| (c * 100.0).round() / 100.0)
+                .collect();
+            let message = format!(
+                "no snapshot near 2C/N = {} (the log's snapshots are at 2C/N = {})",
+                list(&missing),
+                list(&cpps)
+            );
+            if missing.len() == args.marks.len() && args.times.is_empty() {
+                return Err(Error::argument("marks", message));
+            }
+            crate::say(&format!("granlog: warning: {message}"));
+        }
+    }
     for &t in &args.times {
         if !(t.is_finite() && t >= 0.0) {
             return Err(Error::argument(
@@ -378,8 +404,8 @@ fn write_csv(dir: &Path, s: &Stats) -> Result<()> {
     files.push(("density_variance.csv", var));
     files.push(("structure_factor.csv", sk));
     for (name, text) in files {
-        let path = dir.join(name);
-        std::fs::write(&path, text).map_err(io(&path))?;
+        // Each table whole or not at all: a full disk leaves no half table.
+        granlog::output::write_whole(&dir.join(name), true, text.as_bytes())?;
     }
     Ok(())
 }
