@@ -77,13 +77,14 @@ impl Output {
             }
         }
         let partial = partial_path(path);
+        // Named by the output asked for: its partial name is ours.
         let file = OpenOptions::new()
             .read(true)
             .write(true)
             .create(true)
             .truncate(false)
             .open(&partial)
-            .map_err(io(&partial))?;
+            .map_err(io(path))?;
         match file.try_lock() {
             Ok(()) => {}
             Err(std::fs::TryLockError::WouldBlock) => {

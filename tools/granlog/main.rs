@@ -72,6 +72,12 @@ pub enum Outcome {
 static ALLOC: granlog::memory::HugePageAlloc = granlog::memory::HugePageAlloc;
 
 fn main() -> ExitCode {
+    // A file-size limit (`ulimit -f`, how a full disk looks to a test) makes a write fail
+    // with an error the command reports in one line, instead of killing it mid-file.
+    let _ = signal_hook::flag::register(
+        signal_hook::consts::SIGXFSZ,
+        std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)),
+    );
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {

@@ -74,7 +74,6 @@ pub fn render(args: RenderArgs) -> Result<Outcome> {
         return Err(Error::argument("size", "must lie in [100, 8000] pixels"));
     }
     granlog::render::ensure_font()?;
-    catch_file_size_signal();
     let mut progress = PassProgress::new();
     let stats = log_stats(&args.log, &StatsOptions::default(), |done| {
         progress.update(done, "collision records read")
@@ -92,18 +91,6 @@ pub fn render(args: RenderArgs) -> Result<Outcome> {
     }
     let rendered = render_log(&args.log, &stats, &args.out, &plan, args.size)?;
     print_files(&rendered.files)
-}
-
-/// Catches SIGXFSZ, as `run` does, so that a file-size limit (`ulimit -f`) makes the
-/// write fail with an error (EFBIG) that is reported in one line, instead of killing
-/// the process with a half-written picture.
-fn catch_file_size_signal() {
-    use std::sync::atomic::AtomicBool;
-    use std::sync::Arc;
-    let _ = signal_hook::flag::register(
-        signal_hook::consts::SIGXFSZ,
-        Arc::new(AtomicBool::new(false)),
-    );
 }
 
 /// Lists the written files on stdout, one per line; a closed stdout (`| head -1`) ends

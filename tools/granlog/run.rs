@@ -468,11 +468,10 @@ impl SetupWatch {
 }
 
 /// SIGINT and SIGTERM end the run cleanly, with a finalized log (a second one kills at
-/// once); SIGXFSZ is caught, so a file-size limit makes writes fail with an error the
-/// recorder reports instead of killing the process. If a handler cannot be installed
-/// the run still works; the signal then acts as usual.
+/// once). If a handler cannot be installed the run still works; the signal then acts as
+/// usual. (SIGXFSZ is caught by `main`, for every command.)
 fn install_signal_handlers(control: &Control) {
-    use signal_hook::consts::{SIGINT, SIGTERM, SIGXFSZ};
+    use signal_hook::consts::{SIGINT, SIGTERM};
     use signal_hook::flag;
     use std::sync::atomic::AtomicBool;
     let asked = Arc::new(AtomicBool::new(false));
@@ -481,7 +480,6 @@ fn install_signal_handlers(control: &Control) {
         let _ = flag::register(sig, Arc::clone(&asked));
         let _ = flag::register_usize(sig, Arc::clone(&control.interrupt), sig as usize);
     }
-    let _ = flag::register(SIGXFSZ, Arc::new(AtomicBool::new(false)));
 }
 
 /// Peak resident memory of this process in bytes (Linux), if known.
