@@ -7,12 +7,15 @@
 The binary channels are decoded from the layout documents embedded in the file as their
 schemas (see schemas/), so this reader follows the format without hard-coding it. It
 checks the log's own bookkeeping as it goes and exits 1 if anything is inconsistent.
+A log that is not complete (a killed run, a cut or damaged file) is read up to where it
+ends or its damage starts (chunk CRCs are checked), and said to be so; a resumed log's
+records start at the run index where it took over.
 """
 import json
 import sys
 
 import numpy as np
-from mcap.reader import make_reader
+from mcap.reader import NonSeekingReader
 
 
 def decode_columns(layout, data):
@@ -42,12 +45,27 @@ def decode_columns(layout, data):
     return header, columns
 
 
+def read(path):
+    """Every message of the log in file order, up to its end or its damage: the
+    messages, and None or a description of where reading stopped."""
+    messages, damage = [], None
+    with open(path, "rb") as f:
+        try:
+            for schema, channel, message in NonSeekingReader(f, validate_crcs=True).iter_messages(log_time_order=False):
+                messages.append((schema, channel, message))
+        except Exception as e:  # a cut file, a failed CRC, a bad length: damage
+            damage = f"{type(e).__name__}: {e}" if str(e) else \
+                f"{type(e).__name__}: the file ends before its footer"
+    return messages, damage
+
+
 def main(path):
     collisions, batches, energy, snapshots, run = 0, 0, [], [], {}
     piece = None
     losses = 0.0
-    with open(path, "rb") as f:
-        for schema, channel, message in make_reader(f).iter_messages():
+    first = None
+    messages, damage = read(path)
+    for schema, channel, message in messages:
             if channel.topic == "/run":
                 m = json.loads(message.data)
                 run[m["type"]] = m
@@ -55,30 +73,35 @@ def main(path):
                 energy.append(json.loads(message.data))
             elif channel.topic == "/collisions":
                 head, c = decode_columns(json.loads(schema.data), message.data)
-                assert head["first_index"] == collisions, "collision batches not contiguous"
+                if first is None:
+                    # A resumed log's records continue the run's numbering.
+                    resumed = run.get("start", {}).get("derived", {}).get("resumed_from")
+                    first = resumed["collisions"] if resumed else 0
+                assert head["first_index"] == first + collisions, "collision batches not contiguous"
                 collisions += head["count"]
                 batches += 1
                 losses += float(np.sum(0.25 * (1 - c["eps"] ** 2) * c["g"] ** 2))
             elif channel.topic == "/snapshots":
                 head, c = decode_columns(json.loads(schema.data), message.data)
                 # Layout 3 writes a snapshot in pieces of consecutive disks, in order.
-                first, total = head.get("first", 0), head.get("total", head["count"])
-                if first == 0:
+                start, total = head.get("first", 0), head.get("total", head["count"])
+                if start == 0:
                     piece = (head["time"], head["collisions"], head["index"], [c])
                 else:
                     assert piece is not None \
                         and piece[:3] == (head["time"], head["collisions"], head["index"]) \
-                        and sum(len(p["vx"]) for p in piece[3]) == first, "snapshot pieces out of order"
+                        and sum(len(p["vx"]) for p in piece[3]) == start, "snapshot pieces out of order"
                     piece[3].append(c)
-                if first + head["count"] == total:
+                if start + head["count"] == total:
                     cols = {k: np.concatenate([p[k] for p in piece[3]]) for k in c}
                     snapshots.append((head["time"], head["collisions"], cols))
-
+    first = first or 0
     config = run["start"]["config"]
     n, mass = config["n"], config["mass"]
     print(f"{path}: N = {n}, law = {config['restitution']}")
+    span = f"run indices {first}..{first + collisions}, " if first else ""
     print(f"  {collisions} collisions in {batches} batches "
-          f"({2 * collisions / n:.2f} collisions per particle, 2C/N)")
+          f"({span}{2 * (first + collisions) / n:.2f} collisions per particle, 2C/N)")
     print(f"  {len(energy)} energy samples, last: t = {energy[-1]['t']:.4g}, "
           f"T = {energy[-1]['temperature']:.6g}")
     t, c, cols = snapshots[-1]
@@ -87,14 +110,21 @@ def main(path):
 
     problems = []
     end = run.get("end")
-    if end is None:
-        problems.append("no /run end message: the run did not finish")
-    elif end["collisions"] != collisions:
-        problems.append(f"end message says {end['collisions']} collisions, log holds {collisions}")
-    drop = energy[0]["kinetic_energy"] - energy[-1]["kinetic_energy"]
-    if abs(drop - mass * losses) > 1e-9 * max(abs(drop), 1.0):
-        problems.append(f"energy drop {drop} but the collision records lose {mass * losses}")
-    if abs(temperature - energy[-1]["temperature"]) > 1e-12 * max(temperature, 1e-300):
+    if damage is not None:
+        print(f"  NOT COMPLETE: read up to the damage ({damage})")
+    elif end is None:
+        print("  NOT COMPLETE: no /run end message (the run did not finish)")
+    elif end["collisions"] != first + collisions:
+        problems.append(f"end message says {end['collisions']} collisions, "
+                        f"log holds {first + collisions}")
+    # The losses of all the records read are the energy drop between the first sample
+    # and one taken after the last of them (a cut log's last records may postdate it).
+    if energy[-1]["collisions"] == first + collisions and energy[0]["collisions"] == first:
+        drop = energy[0]["kinetic_energy"] - energy[-1]["kinetic_energy"]
+        if abs(drop - mass * losses) > 1e-9 * max(abs(drop), 1.0):
+            problems.append(f"energy drop {drop} but the collision records lose {mass * losses}")
+    if c == energy[-1]["collisions"] and \
+            abs(temperature - energy[-1]["temperature"]) > 1e-12 * max(temperature, 1e-300):
         problems.append("last snapshot and last energy sample disagree on T")
     for p in problems:
         print("inconsistent:", p)
