@@ -94,16 +94,31 @@ pub fn recover(input: &Path, output: &Path, force: bool) -> Result<Recovery> {
     // A first pass decides what to keep, before any file is made.
     let mut v = Verifier::new(input);
     let summary = read_log(input, |m| v.message(m))?;
-    let kept_samples = v.samples();
-    let kept_snapshots = v.snapshots();
-    let verification = v.finish(summary).map_err(|e| match e {
+    let mut verification = v.finish(summary).map_err(|e| match e {
         Error::BadLog { path, message } => Error::BadLog {
             path,
             message: format!("{message}: nothing to recover"),
         },
         e => e,
     })?;
+    // A log whose start message or first snapshot does not verify: no replay started,
+    // no prefix verifies.
+    if let (None, Some(m)) = (&verification.replay_end, &verification.mismatch) {
+        return Err(Error::bad_log(
+            input,
+            format!("the log does not verify from its start ({m}): nothing to recover"),
+        ));
+    }
+    // As `replay --verify`: the MCAP header and the Metadata record against the start
+    // message. A Metadata record that contradicts it is not copied.
+    let metadata_holds = crate::verify::check_metadata_record(&verification.summary).is_none();
+    if verification.mismatch.is_none() {
+        verification.mismatch = crate::verify::check_metadata(&verification.summary);
+    }
     let summary = &verification.summary;
+    // What holds, in file order (an end sample or a final snapshot off the marks only
+    // if the end message confirmed it).
+    let (kept_samples, kept_snapshots) = (verification.samples, verification.snapshots);
     if summary.complete() && verification.mismatch.is_none() {
         return Ok(Recovery::AlreadyComplete);
     }
@@ -120,7 +135,7 @@ pub fn recover(input: &Path, output: &Path, force: bool) -> Result<Recovery> {
     let own_end = verification.mismatch.is_none() && summary.end.is_some();
 
     let mut copy = LogCopy::create(output, force)?;
-    if !summary.metadata.is_empty() {
+    if !summary.metadata.is_empty() && metadata_holds {
         copy.metadata(summary.metadata.clone())?;
     }
     let (mut samples, mut snapshots, mut last_time) = (0u64, 0u64, f64::NEG_INFINITY);

@@ -19,6 +19,8 @@ pub struct Replayer {
     bx: PeriodicBox,
     law: Law,
     mass: f64,
+    /// σ², the contact distance squared.
+    sigma2: f64,
     /// Reference state of every disk, by id.
     pub disks: Vec<DiskState>,
     /// Collisions applied so far (the run index of the next record).
@@ -55,6 +57,7 @@ impl Replayer {
             },
             law: config.restitution,
             mass: config.mass,
+            sigma2: config.sigma * config.sigma,
             disks,
             collisions: snap.collisions,
             now: snap.time,
@@ -107,6 +110,14 @@ impl Replayer {
         self.collisions += 1;
         self.now = r.t;
         Ok(())
+    }
+
+    /// When disks `i` and `j` (ids below N) touch, predicted from their reference states
+    /// alone as the engine predicts every pair ([`collision::pair_contact_time`], the
+    /// periodic image taken at `now`); +∞ for never.
+    pub fn contact_time(&self, i: usize, j: usize, now: f64) -> f64 {
+        let (a, b) = (&self.disks[i], &self.disks[j]);
+        collision::pair_contact_time(a, b, &self.bx, self.sigma2, now)
     }
 
     /// Kinetic energy, summed in id order as the engine sums it.

@@ -103,6 +103,15 @@ pub struct Verifier<'a> {
     snapshots: u64,
     records: u64,
     regenerated: bool,
+    /// A log of format 2 on: its records name the lower id first and are at the contact
+    /// time predicted from the two disks' reference states (the engine has done both
+    /// since before format 2; the collision rule is symmetric to the bit, so a record
+    /// with its disks swapped would replay the same).
+    format2: bool,
+    /// The last sample counted is the end sample, the last snapshot counted one off the
+    /// marks: each holds only as the log's last, which its end message confirms.
+    provisional_sample: bool,
+    provisional_snapshot: bool,
     mismatch: Option<Mismatch>,
 }
 
@@ -136,6 +145,9 @@ impl<'a> Verifier<'a> {
             snapshots: 0,
             records: 0,
             regenerated: false,
+            format2: false,
+            provisional_sample: false,
+            provisional_snapshot: false,
             mismatch: None,
         }
     }
@@ -212,6 +224,11 @@ impl<'a> Verifier<'a> {
         let config = log_config(self.path, Some(&v))
             .map_err(|e| mismatch("the /run start message", e.to_string()))?;
         let what = "the /run start message";
+        // Every recording's config validated; the sample grid and the snapshot marks are
+        // built from it (a negative spacing would never advance).
+        config
+            .validate()
+            .map_err(|e| mismatch(what, format!("its config does not validate: {e}")))?;
         let derived = v.get("derived").cloned().unwrap_or(Value::Null);
         let num = |k: &str| derived.get(k).and_then(Value::as_f64);
         let l = crate::theory::box_length(config.n, config.eta, config.sigma);
@@ -265,6 +282,7 @@ impl<'a> Verifier<'a> {
                 return Err(mismatch(what, "rng is not granlog's generator"));
             }
         }
+        self.format2 = format >= 2;
         self.grid = Some(SampleGrid::new(&config));
         self.config = Some(config);
         self.start = Some(v);
@@ -368,8 +386,17 @@ impl<'a> Verifier<'a> {
                 "a new run has dissipated nothing at its start",
             ));
         }
+        // The sum the bookkeeping starts from, if the sample holds (recover writes the
+        // replay's sum into the end message of a copy that may lack the sample).
         r.dissipated = s.dissipated;
-        self.check_sample(s)
+        let held = self.check_sample(s);
+        if held.is_err() {
+            self.replayer
+                .as_mut()
+                .expect("after the first snapshot")
+                .dissipated = 0.0;
+        }
+        held
     }
 
     /// Queues a sample or a later snapshot until the replay reaches its collision count.
@@ -390,6 +417,33 @@ impl<'a> Verifier<'a> {
     /// be later than it.
     fn apply(&mut self, rec: &crate::log::CollisionRecord) -> std::result::Result<(), Mismatch> {
         let r = self.replayer.as_mut().expect("after the first snapshot");
+        if self.format2 && rec.i > rec.j {
+            return Err(mismatch(
+                format!(
+                    "collision {} (t = {}, disks {} and {})",
+                    r.collisions, rec.t, rec.i, rec.j
+                ),
+                "the higher id first: granlog records the lower id first",
+            ));
+        }
+        // The engine executes a collision at the time it predicted from the two disks'
+        // reference states alone (`collision::predict_pair`, format 2 on): a record's
+        // time is that, to the bit. (Without this a time one unit in the last place off
+        // could replay to the same impact speed, and vanish from the state by the next
+        // collision of both disks.)
+        let n = r.disks.len() as u32;
+        if self.format2 && rec.i < n && rec.j < n && rec.i != rec.j {
+            let predicted = r.contact_time(rec.i as usize, rec.j as usize, rec.t);
+            if !same(predicted, rec.t) {
+                return Err(mismatch(
+                    format!(
+                        "collision {} (t = {}, disks {} and {})",
+                        r.collisions, rec.t, rec.i, rec.j
+                    ),
+                    format!("the disks' reference states put their contact at t = {predicted}"),
+                ));
+            }
+        }
         if let Some(s) = self.last_sample.as_ref() {
             if s.collisions == r.collisions && rec.t < s.t {
                 return Err(mismatch(
@@ -439,6 +493,13 @@ impl<'a> Verifier<'a> {
         let r = self.replayer.as_ref().expect("after the first snapshot");
         let config = self.config.as_ref().expect("with the first snapshot");
         let what = format!("energy sample at t = {} ({} collisions)", s.t, s.collisions);
+        // Every run takes its start sample with its first snapshot.
+        if self.last_sample.is_none() && s.grid != "start" {
+            return Err(mismatch(
+                what,
+                "the first sample of the log, not its start sample",
+            ));
+        }
         if s.t < r.now {
             return Err(mismatch(
                 what,
@@ -462,7 +523,17 @@ impl<'a> Verifier<'a> {
         }
         match s.grid.as_str() {
             "start" if self.last_sample.is_none() => {}
-            "end" => {}
+            "end" => {
+                // Every grid point before the end has its sample (one at the end time
+                // itself may not: the run can stop first).
+                let next = self.grid.as_ref().expect("with the config").next();
+                if next < s.t {
+                    return Err(mismatch(
+                        what,
+                        format!("the end sample, but the grid's sample at t = {next} is missing"),
+                    ));
+                }
+            }
             label => {
                 let grid = self.grid.as_mut().expect("with the config");
                 let t = grid.next();
@@ -503,6 +574,7 @@ impl<'a> Verifier<'a> {
                 ));
             }
         }
+        self.provisional_sample = s.grid == "end";
         self.last_sample = Some(s.clone());
         self.samples += 1;
         Ok(())
@@ -550,6 +622,7 @@ impl<'a> Verifier<'a> {
         r.check_snapshot(snap)?;
         self.next_index += 1;
         self.snapshots += 1;
+        self.provisional_snapshot = self.off_mark.is_some();
         Ok(())
     }
 
@@ -562,8 +635,18 @@ impl<'a> Verifier<'a> {
                 "no snapshot to start the replay from",
             ));
         }
-        if self.mismatch.is_none() && summary.complete() {
-            self.mismatch = self.check_end(summary.end.as_ref().expect("complete"));
+        // The end message is checked wherever it was read, in a complete log or not (a
+        // log damaged after it, or unfinished after it, is recovered with it if it holds).
+        let mut confirmed = false;
+        if let (None, Some(end), false) = (&self.mismatch, &summary.end, summary.stopped_early) {
+            self.mismatch = check_counts(&summary, end).or_else(|| self.check_end(end));
+            confirmed = self.mismatch.is_none();
+        }
+        // Unconfirmed, the end sample and a snapshot off the marks do not hold (recover
+        // keeps what holds).
+        if !confirmed {
+            self.samples -= u64::from(self.provisional_sample);
+            self.snapshots -= u64::from(self.provisional_snapshot);
         }
         let r = self.replayer.as_ref();
         Ok(Verification {
@@ -578,7 +661,7 @@ impl<'a> Verifier<'a> {
         })
     }
 
-    /// The end message of a complete log against the replay.
+    /// The end message against the replay.
     fn check_end(&self, end: &RunEnd) -> Option<Mismatch> {
         let r = self.replayer.as_ref()?;
         let config = self.config.as_ref()?;
@@ -630,6 +713,19 @@ impl<'a> Verifier<'a> {
             }
         }
         if end.stop_reason == StopReason::Recovered {
+            // Recover writes no end sample; a log recovered before it was so careful
+            // may hold one, taken when the recovered end message says.
+            if let Some(last) = self.last_sample.as_ref().filter(|s| s.grid == "end") {
+                if !same(last.t, end.t) || last.collisions != end.collisions {
+                    return Some(mismatch(
+                        what,
+                        format!(
+                            "t = {} after {} collisions; the end sample says t = {} after {}",
+                            end.t, end.collisions, last.t, last.collisions
+                        ),
+                    ));
+                }
+            }
             return end
                 .recovered
                 .is_none()
@@ -676,6 +772,25 @@ impl<'a> Verifier<'a> {
             )
         })
     }
+}
+
+/// The end message's counts against what the log holds (the reader checks them in a
+/// finalized log only).
+fn check_counts(s: &LogSummary, end: &RunEnd) -> Option<Mismatch> {
+    let held = [
+        (
+            "collisions",
+            end.collisions,
+            s.first_collision + s.collisions,
+        ),
+        ("snapshots", end.snapshots, s.snapshots),
+        ("energy samples", end.samples, s.samples),
+    ];
+    let (what, said, held) = held.into_iter().find(|(_, said, held)| said != held)?;
+    Some(mismatch(
+        "the /run end message",
+        format!("it counts {said} {what}, the log holds {held}"),
+    ))
 }
 
 /// The first snapshot of a new run against the initial state drawn afresh from its config.
@@ -731,10 +846,23 @@ pub fn verify_log(path: &Path, mut progress: impl FnMut(u64)) -> Result<Verifica
 }
 
 /// The MCAP header and Metadata record against the `/run` start message.
-fn check_metadata(s: &LogSummary) -> Option<Mismatch> {
+pub(crate) fn check_metadata(s: &LogSummary) -> Option<Mismatch> {
+    check_header(s).or_else(|| check_metadata_record(s))
+}
+
+/// The MCAP header's library string against the start message's version. A recovered
+/// log's header names the program that recovered it (`granlog recover` writes its own
+/// library string), which may be another version than the one that recorded it.
+fn check_header(s: &LogSummary) -> Option<Mismatch> {
     let start = s.start.as_ref()?;
     let version = start.get("version").and_then(Value::as_str).unwrap_or("");
-    if s.library != format!("granlog {version}") {
+    let recovered = s
+        .end
+        .as_ref()
+        .is_some_and(|e| e.stop_reason == StopReason::Recovered);
+    if s.library != format!("granlog {version}")
+        && !(recovered && s.library == crate::log::format::LIBRARY)
+    {
         return Some(mismatch(
             "the MCAP header",
             format!(
@@ -743,6 +871,12 @@ fn check_metadata(s: &LogSummary) -> Option<Mismatch> {
             ),
         ));
     }
+    None
+}
+
+/// The Metadata record `granlog` against the start message.
+pub(crate) fn check_metadata_record(s: &LogSummary) -> Option<Mismatch> {
+    let start = s.start.as_ref()?;
     // Absent (some tools do not copy Metadata records): nothing to compare.
     let m = &s.metadata;
     if m.is_empty() {

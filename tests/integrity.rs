@@ -7,7 +7,7 @@ mod common;
 
 use std::process::Command;
 
-use common::{assert_refused, granlog, info_json, start_long_run, stderr, temp_dir};
+use common::{assert_refused, granlog, info_json, stderr, temp_dir};
 
 const QUICK: &[&str] = &["--n", "300", "--until-cpp", "5", "-q"];
 
@@ -200,7 +200,7 @@ fn a_signal_during_the_set_up_ends_the_run_at_once_and_leaves_nothing() {
     // N = 10^6: the placement and first predictions take seconds; SIGINT after 0.3 s.
     let dir = temp_dir("setup-signal");
     let started = std::time::Instant::now();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_granlog"))
+    let child = Command::new(env!("CARGO_BIN_EXE_granlog"))
         .args([
             "run",
             "--out",
