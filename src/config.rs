@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::restitution::{Law, VISCO_X_MAX};
+use crate::physics::restitution::{Law, VISCO_X_MAX};
 
 /// Highest packing fraction the random initial placement is asked to reach: random
 /// sequential addition of disks jams at η ≈ 0.547. It slows down sharply before that
@@ -249,19 +249,6 @@ impl Config {
         serde_json::to_string_pretty(self).expect("config serialises")
     }
 
-    /// Estimated peak resident memory of a recorded run, in bytes: about 180 bytes per
-    /// disk for the engine and the initial placement, plus ~100 per disk for encoding a
-    /// snapshot (measured peaks at N = 10⁶: 177 MB unrecorded, 274 MB recorded), plus a
-    /// few MB of buffers, plus the cell grids (the engine's, and the placement's of cells
-    /// up to 1.6 times as many), which in a dilute gas outgrow the rest.
-    pub fn memory_estimate(&self) -> u64 {
-        let grids = crate::engine::initial_grid_bytes(self).saturating_mul(3);
-        self.n
-            .saturating_mul(300)
-            .saturating_add(16 << 20)
-            .saturating_add(grids)
-    }
-
     /// Checks every value; the first problem found is returned with its key.
     pub fn validate(&self) -> Result<()> {
         if self.n < 2 || self.n > N_MAX {
@@ -310,14 +297,14 @@ impl Config {
                 ));
             }
         }
-        let l = crate::theory::box_length(self.n, eta, sigma);
+        let l = crate::physics::theory::box_length(self.n, eta, sigma);
         if l > SCALE_RANGE.1 {
             return Err(Error::config(
                 "sigma",
                 format!("the box side {l:e} exceeds {:e}", SCALE_RANGE.1),
             ));
         }
-        if l < crate::engine::min_box_side(sigma) {
+        if l < crate::physics::geometry::min_box_side(sigma) {
             return Err(Error::config(
                 "n",
                 format!(
@@ -432,7 +419,7 @@ impl Config {
     /// Collisions per unit time of the whole gas at the start, N ν(T0)/2 (Enskog).
     pub fn initial_collision_rate(&self) -> f64 {
         0.5 * self.n as f64
-            * crate::theory::enskog_frequency(self.eta, self.sigma, self.mass, self.t0)
+            * crate::physics::theory::enskog_frequency(self.eta, self.sigma, self.mass, self.t0)
     }
 
     /// The linear sample grid against the collisions it samples: refused when it would
@@ -484,7 +471,8 @@ impl Config {
             self.stop.until_time,
         ) {
             // Haff: 2C/N = (4 / (1 − ε²)) ln(1 + t/τ_H), so t = τ_H (e^{cpp (1−ε²)/4} − 1).
-            let rate = crate::theory::haff_rate(eps, self.eta, self.sigma, self.mass, self.t0);
+            let rate =
+                crate::physics::theory::haff_rate(eps, self.eta, self.sigma, self.mass, self.t0);
             if rate > 0.0 && eps < 1.0 {
                 let t = ((cpp * (1.0 - eps * eps) / 4.0).exp() - 1.0) / rate;
                 if t / dt > 1e7 {

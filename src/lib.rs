@@ -1,45 +1,29 @@
 //! granlog: exact event-driven simulation of granular gases of smooth hard disks, recorded
 //! collision by collision into one MCAP log, and the tools to re-analyse that log.
 //!
-//! Where things live:
-//! - the physics: [`restitution`] (ε(g) laws), [`collision`] (time of impact and the
-//!   collision rule), [`theory`] (Haff, Enskog, g2);
-//! - the simulation: [`init`] (initial state), [`engine`] (the only code that mutates
-//!   state), [`queue`] (event queue), [`cells`] (cell grid), [`run`] (one experiment with
-//!   its schedules and stop conditions), [`check`] (long-run invariants);
-//! - the output: [`observer`] (what observers see), [`log`] (MCAP format, recorder,
-//!   reader), [`progress`] (the progress line);
-//! - the analysis, from the log alone: [`replay`] (exact reconstruction and verification),
-//!   [`stats`] (temperature against theory, collisions, velocity distributions, clustering),
-//!   [`render`] (snapshot pictures and plots), [`diff`] (two logs compared).
+//! Folders by layer, bottom up; a layer uses only itself and the layers below it
+//! (checked by `tests/layers.rs`):
+//! 1. the base: [`error`] (the library's error type), [`output`] (files written whole or
+//!    not at all), [`rng`] (the named random generator);
+//! 2. [`physics`]: geometry, restitution laws, the collision rule, kinetic theory;
+//! 3. [`config`]: one experiment's configuration, validated;
+//! 4. [`engine`]: the event-driven engine, the only code that mutates the state, with its
+//!    machinery (event queue, cell grid, crowded cells, selections, memory) and the view
+//!    it gives of itself;
+//! 5. [`run`]: one experiment: the initial state, the schedules, stop conditions,
+//!    observers, long-run checks, the progress line;
+//! 6. [`log`]: the MCAP format, the recorder, the container reader and the log reader;
+//! 7. [`analysis`]: replay, verify, recover, stats, render, diff — from the log alone.
 
-pub mod cells;
-pub mod check;
-pub mod collision;
+pub mod analysis;
 pub mod config;
-pub mod diff;
-pub mod earliest;
 pub mod engine;
 pub mod error;
-pub mod geometry;
-pub mod init;
 pub mod log;
-pub mod memory;
-pub mod observer;
 pub mod output;
-pub mod progress;
-pub mod queue;
-pub mod recover;
-pub mod render;
-pub mod replay;
-pub mod restitution;
+pub mod physics;
 pub mod rng;
 pub mod run;
-pub mod select;
-pub mod spill;
-pub mod stats;
-pub mod theory;
-pub mod verify;
 
 pub use config::Config;
 pub use error::{Error, Result};

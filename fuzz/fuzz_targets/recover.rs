@@ -35,7 +35,7 @@ fn seeds() -> &'static Seeds {
         quiet_panics();
         let dir = std::env::temp_dir().join(format!("granlog-fuzz-recover-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("a scratch directory");
-        let step = small(20, granlog::restitution::Law::PAPER, 10.0, 1);
+        let step = small(20, granlog::physics::restitution::Law::PAPER, 10.0, 1);
         let specs = [
             Spec {
                 name: "step-20",
@@ -49,7 +49,7 @@ fn seeds() -> &'static Seeds {
                 name: "constant-tc-30",
                 make: Make::Fresh(small(
                     30,
-                    granlog::restitution::Law::Constant {
+                    granlog::physics::restitution::Law::Constant {
                         eps: 0.5,
                         tc: Some(0.05),
                     },

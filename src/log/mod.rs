@@ -1,14 +1,21 @@
-//! The MCAP log: its format, the recorder that writes it, the reader that streams it,
-//! the recovery of unfinished logs.
+//! The MCAP log: its format ([`format`]: channels, schemas, settings; the binary layouts
+//! of [`collisions`] and [`snapshot`]), the recorder that writes it ([`writer`], an
+//! observer of the run), the container reader that checks every checksum and length
+//! ([`container`]) and the reader that streams a log's messages and bookkeeping
+//! ([`reader`]). Uses the run's observer types, the engine's view, the physics, the base.
+//! Specified in `docs/format.md`.
 
+pub mod collisions;
+mod columns;
 pub mod container;
 pub mod format;
 pub mod reader;
 pub mod snapshot;
 pub mod writer;
 
-pub use format::{CollisionBatch, CollisionRecord, Snapshot, SnapshotJoiner};
+pub use collisions::{CollisionBatch, CollisionRecord};
 pub use reader::{read_log, read_log_from, Flow, LogMessage, LogSummary, Topic};
+pub use snapshot::{Snapshot, SnapshotJoiner};
 pub use writer::Recorder;
 
 /// Whether `a` and `b` name the same existing file (an output that would overwrite an

@@ -9,10 +9,12 @@ use std::fs::File;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
+use super::collisions::{CollisionBatch, COLLISION_LAYOUT};
 use super::container::{read_container, Item, Limits, Next, NotMcap, Statistics};
 use super::format::*;
+use super::snapshot::{Snapshot, SnapshotJoiner, SNAPSHOT_LAYOUT};
 use crate::error::{Error, Result};
-use crate::observer::{EnergySample, RunEnd};
+use crate::run::observer::{EnergySample, RunEnd};
 
 /// Largest record the reader ever accepts; a larger length field means a damaged file.
 const RECORD_LIMIT: usize = 1 << 32;

@@ -11,8 +11,8 @@
 
 use std::ops::Range;
 
-use super::format::{get_planes, plain, shuffle_into, Cursor};
-use crate::collision::DiskState;
+use super::columns::{get_planes, plain, shuffle_into, Cursor};
+use crate::physics::collision::DiskState;
 
 /// Disks per `/snapshots` message: 2048 are 120 kB encoded, written into the channel to
 /// the writer a few at a time. (4096 held 0.5 MiB
@@ -176,7 +176,7 @@ pub fn pieces(total: usize) -> impl Iterator<Item = Range<usize>> {
 
 impl Snapshot {
     /// Builds a snapshot from the engine's state view.
-    pub fn from_state(index: u64, s: &crate::observer::StateView) -> Self {
+    pub fn from_state(index: u64, s: &crate::run::observer::StateView) -> Self {
         Self::from_disks(index, s.now, s.collisions, s.l, &s.disk_states())
     }
 
@@ -184,7 +184,7 @@ impl Snapshot {
     /// reference states are `disks`, in a box of side `l`: positions streamed to `time`
     /// and wrapped, as the engine and the replay both do.
     pub fn from_disks(index: u64, time: f64, collisions: u64, l: f64, disks: &[DiskState]) -> Self {
-        let bx = crate::geometry::PeriodicBox { l };
+        let bx = crate::physics::geometry::PeriodicBox { l };
         let col = |f: &dyn Fn(&DiskState) -> f64| -> Vec<f64> { disks.iter().map(f).collect() };
         let at = |d: &DiskState| d.position_at(time);
         Snapshot {
@@ -240,7 +240,7 @@ impl Snapshot {
     /// `from_state(index, state).encode_piece(ids, out)` gives, without the copy.
     pub fn encode_state_piece(
         index: u64,
-        s: &crate::observer::StateView,
+        s: &crate::run::observer::StateView,
         ids: Range<usize>,
         out: &mut Vec<u8>,
     ) {
@@ -250,7 +250,7 @@ impl Snapshot {
             collisions: s.collisions,
             total: s.len(),
         };
-        let bx = crate::geometry::PeriodicBox { l: s.l };
+        let bx = crate::physics::geometry::PeriodicBox { l: s.l };
         encode_piece(out, head, ids, |k| {
             let d = s.disk(k);
             let p = d.position_at(s.now);
@@ -447,7 +447,7 @@ impl SnapshotJoiner {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::log::format::put_planes;
+    use crate::log::columns::put_planes;
 
     fn sample(n: usize) -> Snapshot {
         let col = |s: f64| (0..n).map(|k| s + k as f64 * 0.25).collect::<Vec<_>>();

@@ -20,12 +20,14 @@ use std::thread::JoinHandle;
 
 use mcap::records::{MessageHeader, Metadata};
 
+use super::collisions::{CollisionBatch, CollisionRecord};
 use super::format::*;
 use super::reader::{LogMessage, Topic};
+use super::snapshot::Snapshot;
 use crate::config::Config;
 use crate::error::{Error, Result};
-use crate::observer::{CollisionEvent, Derived, EnergySample, Observer, RunEnd, StateView};
 use crate::output::{OnFailure, Output};
+use crate::run::observer::{CollisionEvent, Derived, EnergySample, Observer, RunEnd, StateView};
 
 /// Batches the channel between the event loop and the writer thread holds.
 const IN_FLIGHT: usize = 4;

@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use clap::Args;
 
-use granlog::queue::{BinaryTournament, EventQueue, Queue};
+use granlog::engine::queue::{BinaryTournament, EventQueue, Queue};
 use granlog::rng::Rng;
 use granlog::{Error, Result};
 

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use granlog::diff::{diff_logs, diff_stats, DiffOptions, DiffReport, StatsDiff};
+use granlog::analysis::diff::{diff_logs, diff_stats, DiffOptions, DiffReport, StatsDiff};
 use granlog::{Error, Result};
 
 use crate::Outcome;

@@ -6,7 +6,7 @@ use clap::Args;
 use serde_json::{json, Value};
 
 use granlog::log::{read_log, Flow, LogSummary};
-use granlog::progress::PassProgress;
+use granlog::run::progress::PassProgress;
 use granlog::{Config, Result};
 
 use crate::Outcome;

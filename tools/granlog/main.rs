@@ -67,9 +67,9 @@ pub enum Outcome {
     Failed,
 }
 
-/// Large blocks aligned to huge pages (see [`granlog::memory::HugePageAlloc`]).
+/// Large blocks aligned to huge pages (see [`granlog::engine::memory::HugePageAlloc`]).
 #[global_allocator]
-static ALLOC: granlog::memory::HugePageAlloc = granlog::memory::HugePageAlloc;
+static ALLOC: granlog::engine::memory::HugePageAlloc = granlog::engine::memory::HugePageAlloc;
 
 fn main() -> ExitCode {
     // A file-size limit (`ulimit -f`, how a full disk looks to a test) makes a write fail

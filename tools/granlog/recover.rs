@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use granlog::recover::{recover as recover_log, Recovery};
+use granlog::analysis::recover::{recover as recover_log, Recovery};
 use granlog::Result;
 
 use crate::Outcome;

@@ -6,9 +6,9 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use granlog::progress::PassProgress;
-use granlog::render::{plan_render, render_log, RenderOptions};
-use granlog::stats::{log_stats, StatsOptions};
+use granlog::analysis::render::{plan_render, render_log, RenderOptions};
+use granlog::analysis::stats::{log_stats, StatsOptions};
+use granlog::run::progress::PassProgress;
 use granlog::{Error, Result};
 
 use crate::Outcome;
@@ -73,7 +73,7 @@ pub fn render(args: RenderArgs) -> Result<Outcome> {
     if !(100..=8000).contains(&args.size) {
         return Err(Error::argument("size", "must lie in [100, 8000] pixels"));
     }
-    granlog::render::ensure_font()?;
+    granlog::analysis::render::ensure_font()?;
     let mut progress = PassProgress::new();
     let stats = log_stats(&args.log, &StatsOptions::default(), |done| {
         progress.update(done, "collision records read")

@@ -4,10 +4,10 @@ use std::path::PathBuf;
 
 use clap::Args;
 
+use granlog::analysis::replay::state_at;
+use granlog::analysis::verify::verify_log;
 use granlog::output::{OnFailure, Output};
-use granlog::progress::PassProgress;
-use granlog::replay::state_at;
-use granlog::verify::verify_log;
+use granlog::run::progress::PassProgress;
 use granlog::{Error, Result};
 
 use crate::Outcome;
@@ -67,7 +67,7 @@ pub fn replay(args: ReplayArgs) -> Result<Outcome> {
         snap.collisions,
         2.0 * snap.collisions as f64 / n as f64
     );
-    let l = granlog::theory::box_length(config.n, config.eta, config.sigma);
+    let l = granlog::physics::theory::box_length(config.n, config.eta, config.sigma);
     let table = csv_table(t, l, &snap);
     if to_stdout {
         // The table alone on stdout, the summary on stderr.

@@ -8,10 +8,10 @@ use std::time::Instant;
 use clap::{Args, ValueEnum};
 
 use granlog::log::{read_log, refuse_same_file, Flow, Recorder};
-use granlog::observer::{RunEnd, StopReason};
 use granlog::output::{partial_path, OnFailure, Output};
-use granlog::progress::{render_duration, Progress};
-use granlog::restitution::Law;
+use granlog::physics::restitution::Law;
+use granlog::run::observer::{ResumedFrom, RunEnd, StopReason};
+use granlog::run::progress::{render_duration, Progress};
 use granlog::run::{Control, Simulation};
 use granlog::{Config, Error, Result};
 
@@ -229,7 +229,7 @@ fn law_from_args(args: &RunArgs, current: Law) -> Result<Law> {
 fn config_of_log(log: &std::path::Path) -> Result<Config> {
     let mut config = None;
     read_log(log, |msg| {
-        config = granlog::replay::start_config(log, msg)?;
+        config = granlog::analysis::replay::start_config(log, msg)?;
         Ok(if config.is_some() {
             Flow::Stop
         } else {
@@ -324,7 +324,7 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
         refuse_same_file(input, &partial_path(&args.out), "the output log")?;
     }
     if let Some(available) = memory_available() {
-        let needed = config.memory_estimate();
+        let needed = granlog::engine::memory_estimate(&config);
         if needed > available {
             return Err(Error::config(
                 "n",
@@ -358,7 +358,7 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
     let sim = match &args.resume {
         None => Simulation::new(&config)?,
         Some(log) => {
-            let (_, snap, dissipated) = granlog::replay::resume_point(log)?;
+            let (_, snap, dissipated) = granlog::analysis::replay::resume_point(log)?;
             let cpp = 2.0 * snap.collisions as f64 / config.n as f64;
             if config.stop.until_cpp.is_some_and(|x| x <= cpp)
                 || config.stop.until_time.is_some_and(|t| t <= snap.time)
@@ -373,7 +373,13 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
                     ),
                 ));
             }
-            Simulation::resume(&config, &log.display().to_string(), &snap, dissipated)?
+            let from = ResumedFrom {
+                log: log.display().to_string(),
+                snapshot: snap.index,
+                time: snap.time,
+                collisions: snap.collisions,
+            };
+            Simulation::resume(&config, from, snap.disks(), dissipated)?
         }
     };
     let first = sim.engine().counters().collisions;

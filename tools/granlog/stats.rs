@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 
 use clap::Args;
 
-use granlog::progress::PassProgress;
-use granlog::stats::{log_stats, Stats, StatsOptions};
+use granlog::analysis::stats::{log_stats, Stats, StatsOptions};
+use granlog::run::progress::PassProgress;
 use granlog::{Error, Result};
 
 use crate::Outcome;
@@ -60,8 +60,9 @@ pub fn stats(args: StatsArgs) -> Result<Outcome> {
     progress.finish();
     let mut stats = stats;
     if !args.marks.is_empty() {
-        let tolerance = granlog::stats::mark_tolerance(&stats.config);
-        let missing = granlog::stats::unmatched_marks(&args.marks, &stats.snapshot_cpp, tolerance);
+        let tolerance = granlog::analysis::stats::mark_tolerance(&stats.config);
+        let missing =
+            granlog::analysis::stats::unmatched_marks(&args.marks, &stats.snapshot_cpp, tolerance);
         if !missing.is_empty() {
             let list = |v: &[f64]| {
                 v.iter()
@@ -92,8 +93,8 @@ pub fn stats(args: StatsArgs) -> Result<Outcome> {
                 format!("must be finite times >= 0, got {t}"),
             ));
         }
-        let (config, state) = granlog::replay::state_at(&args.log, t)?;
-        let mut at = granlog::stats::state_stats(&config, &state, &options);
+        let (config, state) = granlog::analysis::replay::state_at(&args.log, t)?;
+        let mut at = granlog::analysis::stats::state_stats(&config, &state, &options);
         at.index = None; // rebuilt, not a recorded snapshot
         stats.snapshots.push(at);
     }

@@ -43,12 +43,12 @@ use std::collections::BTreeMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
 
+use granlog::analysis::recover::{recover, Recovery};
+use granlog::analysis::verify::verify_log;
 use granlog::log::container::{read_container, Item, Limits, Next};
 use granlog::log::format::{LIBRARY, ZSTD_LEVEL};
 use granlog::log::{read_log, CollisionBatch, Flow, LogSummary, Topic};
-use granlog::observer::{EnergySample, RunEnd, StopReason};
-use granlog::recover::{recover, Recovery};
-use granlog::verify::verify_log;
+use granlog::run::observer::{EnergySample, RunEnd, StopReason};
 
 // ---------------------------------------------------------------------------------------
 // Randomness
@@ -1569,7 +1569,7 @@ fn check_recovered(o: &Content, path: &Path) -> Result<(), String> {
 // The originals
 
 use granlog::config::{Config, RecordConfig, StopConfig};
-use granlog::restitution::Law;
+use granlog::physics::restitution::Law;
 
 /// How an original log is made.
 #[derive(Debug, Clone)]
@@ -1690,15 +1690,16 @@ pub fn make_original(dir: &Path, spec: &Spec) -> Result<std::path::PathBuf, Stri
             let first = dir.join(format!("{}.first.mcap", spec.name));
             record_to(&first, config)?;
             let (mut config, snap, dissipated) =
-                granlog::replay::resume_point(&first).map_err(err)?;
+                granlog::analysis::replay::resume_point(&first).map_err(err)?;
             config.stop.until_cpp = Some(*until_cpp);
-            let sim = granlog::run::Simulation::resume(
-                &config,
-                &first.display().to_string(),
-                &snap,
-                dissipated,
-            )
-            .map_err(err)?;
+            let from = granlog::run::observer::ResumedFrom {
+                log: first.display().to_string(),
+                snapshot: snap.index,
+                time: snap.time,
+                collisions: snap.collisions,
+            };
+            let sim = granlog::run::Simulation::resume(&config, from, snap.disks(), dissipated)
+                .map_err(err)?;
             let mut recorder = granlog::log::Recorder::create(&path, true).map_err(err)?;
             sim.run(&mut recorder, &granlog::run::Control::default())
                 .map_err(err)?;

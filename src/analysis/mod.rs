@@ -1,0 +1,13 @@
+//! The analysis, from the log alone: exact reconstruction ([`replay`]), verification of
+//! everything a log states ([`verify`]), recovery of the longest verifying prefix
+//! ([`recover`]), statistics against theory ([`stats`]), pictures ([`render`]) and the
+//! comparison of two logs ([`diff`]). Uses every layer below it: the log reader, the
+//! run's schedules (to recompute sample times and snapshot marks), the engine's initial
+//! grid, the physics.
+
+pub mod diff;
+pub mod recover;
+pub mod render;
+pub mod replay;
+pub mod stats;
+pub mod verify;

@@ -1,0 +1,521 @@
+//! What a physicist tripped over (issue 16), each checked end to end: resumed logs
+//! described as what they are by every tool, temperatures far below 10⁻¹³ T0, closed
+//! pipes, marks past the end, `diff --ignore` names, and messages that say what is
+//! wrong.
+
+use std::process::{Command, Stdio};
+
+use crate::common::{assert_refused, granlog, info_json, stderr, temp_dir};
+use granlog::analysis::stats::{log_stats, StatsOptions};
+
+/// `granlog run` with `args` in `dir`, which must succeed; its `--json` summary.
+fn run_json(dir: &std::path::Path, args: &[&str]) -> serde_json::Value {
+    let mut all = vec!["run", "--json", "-q"];
+    all.extend_from_slice(args);
+    let o = granlog(&all, dir);
+    assert_eq!(o.status.code(), Some(0), "{args:?}: {}", stderr(&o));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+const SMALL: &[&str] = &["--n", "1000", "--snapshot-every-cpp", "10", "--seed", "5"];
+
+/// A run to 2C/N = 40 (`whole.mcap`), the same run to 20 (`first.mcap`) and its resumption
+/// to 40 (`more.mcap`), with their `--json` summaries.
+fn resumed_pair(dir: &std::path::Path) -> [serde_json::Value; 3] {
+    let whole = run_json(
+        dir,
+        &[SMALL, &["--until-cpp", "40", "--out", "whole.mcap"]].concat(),
+    );
+    let first = run_json(
+        dir,
+        &[SMALL, &["--until-cpp", "20", "--out", "first.mcap"]].concat(),
+    );
+    let more = run_json(
+        dir,
+        &[
+            "--resume",
+            "first.mcap",
+            "--until-cpp",
+            "40",
+            "--out",
+            "more.mcap",
+        ],
+    );
+    [whole, first, more]
+}
+
+#[test]
+fn a_resumed_log_is_described_by_every_tool_as_the_same_span_of_the_whole_run() {
+    let dir = temp_dir("resumed-tools");
+    let [whole, first, more] = resumed_pair(&dir);
+    let (c_whole, c_first) = (
+        whole["collisions"].as_u64().unwrap(),
+        first["collisions"].as_u64().unwrap(),
+    );
+    // run: its summary counts the collisions it simulated, not the earlier run's.
+    assert_eq!(
+        more["collisions"].as_u64().unwrap(),
+        c_whole - c_first,
+        "{more}"
+    );
+    assert_eq!(more["collisions_total"].as_u64().unwrap(), c_whole);
+    let bytes = more["log_bytes"].as_f64().unwrap();
+    let per = more["bytes_per_collision"].as_f64().unwrap();
+    assert!(
+        (per - bytes / (c_whole - c_first) as f64).abs() < 1e-9,
+        "{more}"
+    );
+
+    // info: its span starts where it took over; its records carry the run's numbering.
+    let v = info_json("more.mcap", &dir);
+    let resumed_at = v["resumed_from"]["time"].as_f64().unwrap();
+    assert_eq!(v["resumed_from"]["log"], "first.mcap");
+    assert_eq!(v["collisions"].as_u64().unwrap(), c_whole - c_first);
+    assert_eq!(v["first_collision"].as_u64().unwrap(), c_first);
+    let span_start = v["time_span"][0].as_f64().unwrap();
+    assert!((span_start - resumed_at).abs() < 1e-6, "{v}");
+    let text = String::from_utf8_lossy(&granlog(&["info", "more.mcap"], &dir).stdout).into_owned();
+    assert!(text.contains("resumed      from \"first.mcap\""), "{text}");
+    assert!(
+        text.contains(&format!("run indices {c_first}..{c_whole}")),
+        "{text}"
+    );
+
+    // stats: every time bin after the take-over is the whole run's bin.
+    let options = StatsOptions::default();
+    let a = log_stats(&dir.join("whole.mcap"), &options, |_| {}).unwrap();
+    let b = log_stats(&dir.join("more.mcap"), &options, |_| {}).unwrap();
+    assert_eq!(
+        b.collisions[0].t_start, resumed_at,
+        "the first bin starts at the take-over"
+    );
+    let near = |x: f64, y: f64| (x - y).abs() <= 1e-9 * x.abs().max(y.abs());
+    let mut compared = 0;
+    for bb in &b.collisions[1..] {
+        let ba = a
+            .collisions
+            .iter()
+            .find(|x| x.t_start == bb.t_start)
+            .unwrap();
+        assert_eq!((ba.collisions, ba.t_end), (bb.collisions, bb.t_end));
+        for (x, y) in [
+            (ba.frequency, bb.frequency),
+            (ba.enskog, bb.enskog),
+            (ba.inelastic_fraction, bb.inelastic_fraction),
+            (ba.loss_rate, bb.loss_rate),
+            (ba.pressure_ratio, bb.pressure_ratio),
+            (ba.temperature_end, bb.temperature_end),
+        ] {
+            assert!(near(x, y), "bin from {}: {x} vs {y}", bb.t_start);
+        }
+        compared += 1;
+    }
+    assert!(compared >= 2, "{compared} bins compared");
+    // The first bin, counted from the take-over, is no false physics (it was 0.36).
+    let ratio = |x: &granlog::analysis::stats::CollisionBin| x.frequency / x.enskog;
+    let first_bin = &b.collisions[0];
+    let same_bin = a
+        .collisions
+        .iter()
+        .find(|x| x.t_start <= resumed_at && resumed_at < x.t_end)
+        .unwrap();
+    assert!(
+        (ratio(first_bin) - ratio(same_bin)).abs() < 0.15,
+        "{} vs {}",
+        ratio(first_bin),
+        ratio(same_bin)
+    );
+    // The snapshots after the take-over are the whole run's, statistic for statistic.
+    for sb in &b.snapshots {
+        let sa = a.snapshots.iter().find(|s| s.cpp == sb.cpp).unwrap();
+        assert_eq!(sa.velocity, sb.velocity);
+    }
+
+    // replay: the state at a time in its span is the whole run's, to the bit; before its
+    // start the message says where it starts and what it continues.
+    let t = format!("{}", resumed_at * 1.5);
+    let state = |log: &str| {
+        let o = granlog(&["replay", log, "--at", &t, "--out", "-"], &dir);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        o.stdout
+    };
+    assert_eq!(state("more.mcap"), state("whole.mcap"));
+    let o = granlog(&["replay", "more.mcap", "--at", "1"], &dir);
+    assert_refused(&o, "replay before the start");
+    let err = stderr(&o);
+    assert!(
+        err.contains("before this log starts") && err.contains("first.mcap"),
+        "{err}"
+    );
+    assert!(!err.contains("not a readable"), "{err}");
+    let o = granlog(&["replay", "more.mcap", "--verify"], &dir);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+}
+
+#[test]
+fn temperatures_from_the_records_hold_far_below_the_round_off_of_the_initial_energy() {
+    // A constant-eps gas cooled to T ~ 1e-20 (Haff: t/tau_H ~ 1e10). T = (E0 - losses)/N
+    // had an absolute floor near 1e-16 E0: the Enskog column froze and
+    // frequency/Enskog fell to 0 while T went on falling.
+    let dir = temp_dir("cold");
+    let o = granlog(
+        &[
+            "run",
+            "--law",
+            "constant",
+            "--eps",
+            "0.3",
+            "--n",
+            "200",
+            "--eta",
+            "0.01",
+            "--until-time",
+            "1e12",
+            "--sample-dt",
+            "none",
+            "--out",
+            "cold.mcap",
+            "-q",
+        ],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let s = log_stats(&dir.join("cold.mcap"), &StatsOptions::default(), |_| {}).unwrap();
+    let cold: Vec<_> = s
+        .collisions
+        .iter()
+        .filter(|b| b.temperature_end < 1e-16)
+        .collect();
+    assert!(cold.len() >= 5, "{} bins below 1e-16", cold.len());
+    assert!(cold.iter().any(|b| b.temperature_end < 1e-20));
+    for b in cold {
+        let ratio = b.frequency / b.enskog;
+        assert!(
+            (0.6..1.6).contains(&ratio),
+            "bin at t = {}: ratio {ratio}",
+            b.t_start
+        );
+        assert!(
+            b.pressure_ratio > 1.005,
+            "bin at t = {}: {}",
+            b.t_start,
+            b.pressure_ratio
+        );
+    }
+}
+
+/// Runs `args` with stdout a pipe closed before the command writes: it must end without
+/// a panic (no exit 101, no "panicked" on stderr) and with the exit code it has with an
+/// open stdout.
+fn closed_stdout(dir: &std::path::Path, args: &[&str], expected: i32) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_granlog"))
+        .args(args)
+        .current_dir(dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("panicked"), "{args:?}: {err}");
+    assert_eq!(o.status.code(), Some(expected), "{args:?}: {err}");
+}
+
+#[test]
+fn a_closed_stdout_ends_every_command_quietly() {
+    let dir = temp_dir("closed-pipe");
+    granlog(
+        &[
+            "run",
+            "--n",
+            "300",
+            "--until-cpp",
+            "10",
+            "-q",
+            "--out",
+            "l.mcap",
+        ],
+        &dir,
+    );
+    granlog(
+        &[
+            "run",
+            "--n",
+            "300",
+            "--until-cpp",
+            "10",
+            "-q",
+            "--out",
+            "m.mcap",
+            "--seed",
+            "2",
+        ],
+        &dir,
+    );
+    let cases: &[(&[&str], i32)] = &[
+        (&["info", "--json", "l.mcap"], 0),
+        (&["info", "l.mcap"], 0),
+        (&["stats", "--json", "l.mcap"], 0),
+        (&["stats", "l.mcap"], 0),
+        (&["diff", "--json", "l.mcap", "m.mcap"], 1),
+        (&["diff", "l.mcap", "m.mcap"], 1),
+        (&["run", "--print-config"], 0),
+        (
+            &[
+                "run",
+                "--n",
+                "300",
+                "--until-cpp",
+                "2",
+                "-q",
+                "--out",
+                "n.mcap",
+            ],
+            0,
+        ),
+        (&["replay", "l.mcap", "--at", "1", "--out", "x.csv"], 0),
+        (&["replay", "l.mcap", "--at", "1", "--out", "-"], 0),
+        (&["replay", "l.mcap", "--verify"], 0),
+        (&["render", "l.mcap", "--out", "d", "--size", "200"], 0),
+        (&["recover", "l.mcap", "r.mcap"], 0),
+        (&["completions", "bash"], 0),
+        (&["--help"], 0),
+    ];
+    for (args, code) in cases {
+        closed_stdout(&dir, args, *code);
+    }
+}
+
+#[test]
+fn marks_without_a_snapshot_are_named() {
+    let dir = temp_dir("marks");
+    granlog(
+        &[
+            "run",
+            "--n",
+            "300",
+            "--until-cpp",
+            "100",
+            "-q",
+            "--out",
+            "l.mcap",
+        ],
+        &dir,
+    );
+    let o = granlog(&["stats", "l.mcap", "--marks", "0,50,99999"], &dir);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("no snapshot near 2C/N = 99999"), "{err}");
+    let o = granlog(&["stats", "l.mcap", "--marks", "7777"], &dir);
+    assert_refused(&o, "no mark left");
+}
+
+#[test]
+fn diff_ignore_takes_the_documented_names_and_refuses_unknown_ones() {
+    let dir = temp_dir("diff-ignore");
+    for seed in ["1", "2"] {
+        let out = format!("s{seed}.mcap");
+        let o = granlog(
+            &[
+                "run",
+                "--n",
+                "300",
+                "--until-cpp",
+                "5",
+                "-q",
+                "--seed",
+                seed,
+                "--out",
+                &out,
+            ],
+            &dir,
+        );
+        assert_eq!(o.status.code(), Some(0));
+    }
+    let same = granlog(
+        &[
+            "run",
+            "--n",
+            "300",
+            "--until-cpp",
+            "5",
+            "-q",
+            "--out",
+            "t1.mcap",
+        ],
+        &dir,
+    );
+    assert_eq!(same.status.code(), Some(0));
+    // The same run under another seed key: the metadata differ by config.seed only...
+    let o = granlog(
+        &["diff", "s1.mcap", "t1.mcap", "--ignore", "config.seed"],
+        &dir,
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    // ... and --ignore config.seed leaves out the seed wherever it is recorded.
+    let o = granlog(
+        &[
+            "diff",
+            "s1.mcap",
+            "s2.mcap",
+            "--json",
+            "--ignore",
+            "config.seed",
+        ],
+        &dir,
+    );
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let keys: Vec<&str> = v["metadata"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m[0].as_str().unwrap())
+        .collect();
+    assert!(!keys.iter().any(|k| k.contains("seed")), "{keys:?}");
+    let o = granlog(
+        &[
+            "diff",
+            "s1.mcap",
+            "s2.mcap",
+            "--ignore",
+            "start.config.seed",
+            "--json",
+        ],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(1));
+    let o = granlog(
+        &["diff", "s1.mcap", "t1.mcap", "--ignore", "bogusfield"],
+        &dir,
+    );
+    assert_refused(&o, "unknown --ignore");
+    assert!(stderr(&o).contains("bogusfield"), "{}", stderr(&o));
+}
+
+#[test]
+fn messages_say_what_is_wrong() {
+    let dir = temp_dir("messages");
+    granlog(
+        &[
+            "run",
+            "--n",
+            "300",
+            "--until-cpp",
+            "10",
+            "-q",
+            "--out",
+            "l.mcap",
+        ],
+        &dir,
+    );
+    let o = granlog(&["replay", "l.mcap", "--at", "1e9"], &dir);
+    assert_refused(&o, "past the end");
+    let err = stderr(&o);
+    assert!(
+        err.contains("past the end") && err.contains("covers t = 0 .."),
+        "{err}"
+    );
+    assert!(!err.contains("not a readable"), "{err}");
+    let o = granlog(&["replay", "l.mcap", "--at", "-5"], &dir);
+    assert_refused(&o, "negative time");
+    assert!(
+        stderr(&o).contains("--at:") && !stderr(&o).contains("invalid config"),
+        "{}",
+        stderr(&o)
+    );
+    // --out -: the table on stdout, no file named "-".
+    let o = granlog(&["replay", "l.mcap", "--at", "2", "--out", "-"], &dir);
+    assert_eq!(o.status.code(), Some(0));
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(table.lines().nth(1) == Some("id,x,y,vx,vy"), "{table}");
+    assert_eq!(table.lines().count(), 302);
+    assert!(!dir.join("-").exists());
+    // clap's tip is kept in the one line.
+    let o = granlog(&["run", "--nn", "3"], &dir);
+    assert_refused(&o, "--nn");
+    assert!(stderr(&o).contains("'--n'"), "{}", stderr(&o));
+}
+
+#[test]
+fn the_command_line_states_defaults_and_reaches_the_sample_grid() {
+    let dir = temp_dir("cli-defaults");
+    let help = String::from_utf8_lossy(&granlog(&["run", "--help"], &dir).stdout).into_owned();
+    let d = granlog::Config::default();
+    for (flag, value) in [
+        ("--n", d.n.to_string()),
+        ("--eta", d.eta.to_string()),
+        ("--seed", d.seed.to_string()),
+        ("--until-cpp", d.stop.until_cpp.unwrap().to_string()),
+        ("--sample-dt", d.record.sample_dt.unwrap().to_string()),
+        (
+            "--samples-per-decade",
+            d.record.samples_per_decade.unwrap().to_string(),
+        ),
+        ("--log-t-min", d.record.log_t_min.to_string()),
+        (
+            "--snapshot-every-cpp",
+            d.record.snapshot_every_cpp.unwrap().to_string(),
+        ),
+    ] {
+        // Each option's entry: from its "--flag <VALUE>" line to the next option's.
+        let lines: Vec<&str> = help.lines().map(str::trim_start).collect();
+        let at = lines
+            .iter()
+            .position(|l| l.starts_with(&format!("{flag} ")))
+            .unwrap_or_else(|| panic!("{flag} not in --help"));
+        let rest = lines[at + 1..].iter().take_while(|l| !l.starts_with('-'));
+        let line = std::iter::once(&lines[at])
+            .chain(rest)
+            .copied()
+            .collect::<Vec<_>>()
+            .join(" ");
+        assert!(
+            line.contains(&format!("[default: {value}]")),
+            "{flag}: {line}"
+        );
+    }
+    let o = granlog(
+        &[
+            "run",
+            "--print-config",
+            "--sample-dt",
+            "none",
+            "--samples-per-decade",
+            "5",
+            "--log-t-min",
+            "0.5",
+        ],
+        &dir,
+    );
+    let c = granlog::Config::from_json(&String::from_utf8_lossy(&o.stdout), "printed").unwrap();
+    assert_eq!(
+        (
+            c.record.sample_dt,
+            c.record.samples_per_decade,
+            c.record.log_t_min
+        ),
+        (None, Some(5), 0.5)
+    );
+    let o = granlog(
+        &["run", "--samples-per-decade", "2.5", "--print-config"],
+        &dir,
+    );
+    assert_refused(&o, "fractional samples per decade");
+    let o = granlog(&["completions", "bash"], &dir);
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("granlog"),
+        "no completion script"
+    );
+}

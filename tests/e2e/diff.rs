@@ -1,0 +1,150 @@
+//! `granlog diff`: regression comparison of two logs.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use crate::common::{record, records, rewrite, small, temp_dir};
+use granlog::analysis::diff::{diff_logs, DiffOptions};
+use granlog::physics::restitution::Law;
+
+fn diff(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_granlog"))
+        .arg("diff")
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn same_seed_equal_other_seed_first_divergence_altered_record_found() {
+    let dir = temp_dir("diff");
+    let config = small(400, 0.2, Law::PAPER, 20.0, 1);
+    record(&dir.join("a.mcap"), &config);
+    record(&dir.join("b.mcap"), &config);
+    record(
+        &dir.join("c.mcap"),
+        &granlog::Config {
+            seed: 2,
+            ..config.clone()
+        },
+    );
+
+    let o = diff(&dir, &["a.mcap", "b.mcap"]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+
+    let o = diff(&dir, &["a.mcap", "c.mcap"]);
+    assert_eq!(o.status.code(), Some(1));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("start.config.seed: 1 vs 2"), "{text}");
+    let (ra, rc) = (records(&dir.join("a.mcap")), records(&dir.join("c.mcap")));
+    let first = (0..ra.len().min(rc.len()))
+        .find(|&k| ra[k] != rc[k])
+        .unwrap() as u64;
+    let report = diff_logs(
+        &dir.join("a.mcap"),
+        &dir.join("c.mcap"),
+        &DiffOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(report.first_divergence.as_ref().unwrap().index, first);
+    assert!(
+        text.contains(&format!("first divergence at collision {first} ")),
+        "{text}"
+    );
+
+    // One record altered by one ulp of g: that exact record, and only it.
+    let target = 1234u64;
+    rewrite(&dir.join("a.mcap"), &dir.join("altered.mcap"), |b| {
+        let k = target.wrapping_sub(b.first_index) as usize;
+        if k < b.len() {
+            b.g[k] = f64::from_bits(b.g[k].to_bits() + 1);
+        }
+    });
+    let report = diff_logs(
+        &dir.join("a.mcap"),
+        &dir.join("altered.mcap"),
+        &DiffOptions::default(),
+    )
+    .unwrap();
+    let d = report.first_divergence.clone().unwrap();
+    assert_eq!((d.index, d.field.as_str()), (target, "g"));
+    assert_eq!(d.t, ra[target as usize].t);
+    assert_eq!(report.differing_records, 1);
+    let o = diff(&dir, &["a.mcap", "altered.mcap", "--json"]);
+    assert_eq!(o.status.code(), Some(1));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["first_divergence"]["index"], target);
+    assert_eq!(v["equal"], false);
+    // Within a relative tolerance, or with g ignored, it is equal.
+    let o = diff(&dir, &["a.mcap", "altered.mcap", "--rel", "1e-12"]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    let o = diff(&dir, &["a.mcap", "altered.mcap", "--ignore", "g"]);
+    assert_eq!(o.status.code(), Some(0));
+}
+
+#[test]
+fn statistical_comparison() {
+    let dir = temp_dir("diff-stats");
+    let base = small(2000, 0.1, Law::Constant { eps: 0.9, tc: None }, 60.0, 3);
+    record(&dir.join("s1.mcap"), &base);
+    record(
+        &dir.join("s2.mcap"),
+        &granlog::Config {
+            seed: 4,
+            ..base.clone()
+        },
+    );
+    // The paper's law against constant eps* over the same span: the step law's elastic
+    // collisions at low speeds slow the cooling down.
+    let step = small(
+        2000,
+        0.1,
+        Law::Step {
+            eps_star: 0.9,
+            g_star: 0.3,
+        },
+        60.0,
+        3,
+    );
+    record(&dir.join("step.mcap"), &step);
+    let o = diff(&dir, &["s1.mcap", "s2.mcap", "--stats"]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{text}");
+    assert!(text.contains("statistically equal"));
+    let o = diff(&dir, &["s1.mcap", "step.mcap", "--stats"]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{text}");
+    assert!(text.contains("DIFFERENT"));
+}
+
+#[test]
+fn damaged_and_foreign_files_are_errors() {
+    let dir = temp_dir("diff-bad");
+    record(&dir.join("a.mcap"), &small(300, 0.1, Law::PAPER, 5.0, 5));
+    std::fs::write(dir.join("junk.mcap"), b"not a log").unwrap();
+    for args in [
+        &["a.mcap", "junk.mcap"][..],
+        &["junk.mcap", "a.mcap"],
+        &["a.mcap", "missing.mcap"],
+        &["a.mcap", "a.mcap", "--rel", "-1"],
+    ] {
+        let o = diff(&dir, args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert_eq!(
+            String::from_utf8_lossy(&o.stderr).lines().count(),
+            1,
+            "{args:?}"
+        );
+    }
+}

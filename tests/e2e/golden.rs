@@ -1,0 +1,54 @@
+//! The golden log: a small reference recording. A change to the engine, the collision
+//! rule, the initial state or the log format that alters what is recorded makes this
+//! test fail and `granlog diff` name the first record that changed.
+//!
+//! When the change is intended, regenerate the reference and commit it:
+//!
+//!     cargo run --release -- run --config tests/golden/golden.json --out tests/golden/golden.mcap --force
+
+use std::path::Path;
+
+use granlog::analysis::diff::{diff_logs, DiffOptions};
+
+#[test]
+fn a_fresh_recording_equals_the_golden_log() {
+    let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden");
+    let text = std::fs::read_to_string(golden.join("golden.json")).unwrap();
+    let config = granlog::Config::from_json(&text, "golden.json").unwrap();
+    let dir = crate::common::temp_dir("golden");
+    let fresh = dir.join("fresh.mcap");
+    crate::common::record(&fresh, &config);
+    // The program version may move on without changing a single record.
+    let options = DiffOptions {
+        ignore: ["start.version".to_string()].into_iter().collect(),
+        ..DiffOptions::default()
+    };
+    let report = diff_logs(&golden.join("golden.mcap"), &fresh, &options).unwrap();
+    assert!(
+        report.equal(),
+        "the recording differs from tests/golden/golden.mcap (regenerate it if the change is \
+         intended, see tests/golden.rs): {report:#?}"
+    );
+    assert!(report.collisions.0 > 2000);
+}
+
+/// Logs of format version 2 (a snapshot as one message) are still read: the golden log
+/// as version 2 wrote it holds the same records, samples and snapshots as a fresh
+/// recording.
+#[test]
+fn a_format_2_log_reads_as_the_same_recording() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests");
+    let options = DiffOptions {
+        ignore: ["start.version", "start.format_version"]
+            .into_iter()
+            .map(String::from)
+            .collect(),
+        ..DiffOptions::default()
+    };
+    let old = root.join("fixtures/format-v2.mcap");
+    let report = diff_logs(&old, &root.join("golden/golden.mcap"), &options).unwrap();
+    assert!(report.equal(), "{report:#?}");
+    assert_eq!(report.collisions.0, 3000);
+    let summary = granlog::log::read_log(&old, |_| Ok(granlog::log::Flow::Continue)).unwrap();
+    assert!(summary.complete() && summary.snapshots == 5, "{summary:?}");
+}

@@ -1,0 +1,286 @@
+//! The log: determinism, exact read-back, damaged files.
+
+use crate::common::{copy_log, record, small, temp_dir};
+use granlog::log::{read_log, CollisionRecord, Flow, Topic};
+use granlog::physics::restitution::Law;
+
+#[test]
+fn same_seed_same_bytes_other_seed_other_bytes() {
+    let dir = temp_dir("determinism");
+    let config = small(800, 0.15, Law::PAPER, 30.0, 21);
+    record(&dir.join("a.mcap"), &config);
+    record(&dir.join("b.mcap"), &config);
+    let other = granlog::Config { seed: 22, ..config };
+    record(&dir.join("c.mcap"), &other);
+    let a = std::fs::read(dir.join("a.mcap")).unwrap();
+    let b = std::fs::read(dir.join("b.mcap")).unwrap();
+    let c = std::fs::read(dir.join("c.mcap")).unwrap();
+    assert!(a.len() > 100_000);
+    assert!(a == b, "same config and seed gave different files");
+    assert!(a != c, "different seeds gave the same file");
+}
+
+#[test]
+fn read_back_gives_exactly_what_the_engine_produced() {
+    let dir = temp_dir("read-back");
+    let path = dir.join("run.mcap");
+    let config = small(600, 0.2, Law::Constant { eps: 0.8, tc: None }, 25.0, 23);
+    let produced = record(&path, &config);
+
+    let mut records: Vec<CollisionRecord> = Vec::new();
+    let mut samples = Vec::new();
+    let mut snapshots = Vec::new();
+    let summary = read_log(&path, |msg| {
+        match msg.topic {
+            Topic::Collisions => {
+                let b = msg.collisions().unwrap();
+                records.extend((0..b.len()).map(|k| b.get(k)));
+            }
+            Topic::Energy => samples.push(msg.energy().unwrap()),
+            Topic::Snapshots => snapshots.push(msg.snapshot().unwrap()),
+            Topic::Run => {}
+        }
+        Ok(Flow::Continue)
+    })
+    .unwrap();
+
+    assert!(summary.complete(), "{summary:?}");
+    let expected: Vec<CollisionRecord> = produced
+        .collisions
+        .iter()
+        .map(|e| CollisionRecord {
+            t: e.t,
+            i: e.i,
+            j: e.j,
+            g: e.g,
+            eps: e.eps,
+        })
+        .collect();
+    assert_eq!(records.len(), expected.len());
+    assert!(
+        records == expected,
+        "collision records differ from what the engine produced"
+    );
+    assert_eq!(samples, produced.samples);
+    assert_eq!(snapshots, produced.snapshots);
+    assert_eq!(summary.end.as_ref(), produced.end.as_ref());
+    assert_eq!(summary.collisions, produced.collisions.len() as u64);
+    let start = summary.start.unwrap();
+    let back: granlog::Config = serde_json::from_value(start["config"].clone()).unwrap();
+    assert_eq!(back, config);
+    assert_eq!(summary.metadata["seed"], "23");
+    assert_eq!(summary.metadata["law"], "constant");
+}
+
+#[test]
+fn truncated_logs_are_read_up_to_the_damage_without_panic() {
+    let dir = temp_dir("truncated");
+    let path = dir.join("run.mcap");
+    let config = small(400, 0.2, Law::PAPER, 20.0, 24);
+    let produced = record(&path, &config);
+    let bytes = std::fs::read(&path).unwrap();
+    let cut_path = dir.join("cut.mcap");
+    let mut partial_reads = 0;
+    for k in 0..60 {
+        let cut = bytes.len() * k / 60;
+        std::fs::write(&cut_path, &bytes[..cut]).unwrap();
+        match read_log(&cut_path, |_| Ok(Flow::Continue)) {
+            Ok(summary) => {
+                assert!(
+                    !summary.complete(),
+                    "a file cut at {cut} claims to be complete"
+                );
+                assert!(summary.collisions <= produced.collisions.len() as u64);
+                partial_reads += 1;
+            }
+            Err(e) => {
+                let text = e.to_string();
+                assert!(!text.contains('\n'), "multi-line error: {text}");
+            }
+        }
+    }
+    assert!(
+        partial_reads > 40,
+        "only {partial_reads} cuts were readable"
+    );
+}
+
+#[test]
+fn foreign_and_empty_files_are_refused() {
+    let dir = temp_dir("foreign");
+    let empty = dir.join("empty.mcap");
+    std::fs::write(&empty, b"").unwrap();
+    assert!(read_log(&empty, |_| Ok(Flow::Continue)).is_err());
+    let text = dir.join("text.mcap");
+    std::fs::write(&text, b"hello, this is not MCAP at all").unwrap();
+    let err = read_log(&text, |_| Ok(Flow::Continue))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("not"), "{err}");
+    // A valid MCAP file from another program.
+    let other = dir.join("other.mcap");
+    {
+        let file = std::io::BufWriter::new(std::fs::File::create(&other).unwrap());
+        let mut w = mcap::WriteOptions::new()
+            .profile("ros2")
+            .create(file)
+            .unwrap();
+        w.finish().unwrap();
+    }
+    let err = read_log(&other, |_| Ok(Flow::Continue))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("another program"), "{err}");
+}
+
+#[test]
+fn snapshots_encoded_from_the_engine_equal_the_decoded_form() {
+    use granlog::log::snapshot::{pieces, SNAPSHOT_PIECE};
+    use granlog::log::{Snapshot, SnapshotJoiner};
+    // Three pieces, the last one short.
+    let n = 2 * SNAPSHOT_PIECE + 808;
+    let config = small(n as u64, 0.2, Law::PAPER, 5.0, 31);
+    let sim = granlog::run::Simulation::new(&config).unwrap();
+    let mut engine = sim.engine().clone();
+    for _ in 0..3000 {
+        engine.next_event();
+    }
+    let state = engine.state();
+    let snap = Snapshot::from_state(4, &state);
+    let (mut direct, mut via) = (Vec::new(), Vec::new());
+    let mut joiner = SnapshotJoiner::default();
+    let mut joined = None;
+    for ids in pieces(n) {
+        Snapshot::encode_state_piece(4, &state, ids.clone(), &mut direct);
+        snap.encode_piece(ids, &mut via);
+        assert_eq!(direct, via);
+        joined = joiner.add(&direct).unwrap().map(<[u8]>::to_vec);
+    }
+    assert_eq!(Snapshot::decode(&joined.unwrap()).unwrap(), snap);
+}
+
+/// Copies a log as `copy_log` does, the `/snapshots` messages numbered in file order
+/// (other messages: `usize::MAX`) for `keep` to choose from.
+fn copy_messages(
+    from: &std::path::Path,
+    to: &std::path::Path,
+    finish: bool,
+    keep: impl Fn(usize, &mcap::Message) -> bool,
+) {
+    let mut piece = 0;
+    copy_log(from, to, finish, |m| {
+        let k = if m.channel.topic == "/snapshots" {
+            piece += 1;
+            piece - 1
+        } else {
+            usize::MAX
+        };
+        keep(k, m).then(|| m.data.to_vec())
+    });
+}
+
+#[test]
+fn a_snapshot_in_pieces_reads_whole_and_a_missing_piece_is_named() {
+    use granlog::log::snapshot::SNAPSHOT_PIECE;
+    let dir = temp_dir("pieces");
+    let path = dir.join("run.mcap");
+    // Three pieces per snapshot, the last one short.
+    let n = 2 * SNAPSHOT_PIECE + 300;
+    let config = small(n as u64, 0.1, Law::PAPER, 2.0, 41);
+    let produced = record(&path, &config);
+    let mut snapshots = Vec::new();
+    let summary = read_log(&path, |msg| {
+        if msg.topic == Topic::Snapshots {
+            snapshots.push(msg.snapshot().unwrap());
+        }
+        Ok(Flow::Continue)
+    })
+    .unwrap();
+    assert!(summary.complete(), "{summary:?}");
+    assert!(produced.snapshots.len() >= 3);
+    assert_eq!(snapshots, produced.snapshots);
+    assert_eq!(summary.snapshots, snapshots.len() as u64);
+    assert_eq!(summary.messages["/snapshots"], 3 * summary.snapshots);
+    let verified = granlog::analysis::verify::verify_log(&path, |_| {}).unwrap();
+    assert!(verified.mismatch.is_none(), "{verified:?}");
+
+    // The same log with each snapshot in one message (as format 2 wrote it) is the same
+    // recording to `granlog diff`, though its /snapshots channel has a third of the messages.
+    let joined = dir.join("joined.mcap");
+    let mut joiner = granlog::log::SnapshotJoiner::default();
+    copy_log(&path, &joined, true, |m| {
+        if m.channel.topic == "/snapshots" {
+            joiner.add(&m.data).unwrap().map(<[u8]>::to_vec)
+        } else {
+            Some(m.data.to_vec())
+        }
+    });
+    let report = granlog::analysis::diff::diff_logs(
+        &path,
+        &joined,
+        &granlog::analysis::diff::DiffOptions::default(),
+    )
+    .unwrap();
+    assert!(report.equal(), "{report:#?}");
+    let messages = |p: &std::path::Path| read_log(p, |_| Ok(Flow::Continue)).unwrap().messages;
+    assert_eq!(
+        3 * messages(&joined)["/snapshots"],
+        messages(&path)["/snapshots"]
+    );
+
+    // The middle piece of the second snapshot missing: damage, named, where it is.
+    let gap = dir.join("gap.mcap");
+    copy_messages(&path, &gap, true, |k, _| k != 4);
+    let err = read_log(&gap, |_| Ok(Flow::Continue))
+        .unwrap()
+        .damage
+        .unwrap();
+    assert!(
+        err.contains(&format!(
+            "snapshot 1 ends after {SNAPSHOT_PIECE} of its {n} disks"
+        )),
+        "{err}"
+    );
+    // The last piece of the last snapshot missing from a finalized file: damage too.
+    let last = 3 * produced.snapshots.len() - 1;
+    let short = dir.join("short.mcap");
+    copy_messages(&path, &short, true, |k, _| k != last);
+    let err = read_log(&short, |_| Ok(Flow::Continue))
+        .unwrap()
+        .damage
+        .unwrap();
+    assert!(err.contains("ends after"), "{err}");
+    // A run killed while it wrote its last snapshot: the file is read up to it, and its
+    // pieces are named as the damage.
+    let killed = dir.join("killed.mcap");
+    let is_end =
+        |m: &mcap::Message| m.channel.topic == "/run" && m.data.starts_with(b"{\"type\":\"end\"");
+    copy_messages(&path, &killed, false, |k, m| {
+        (k == usize::MAX || k < last) && !is_end(m)
+    });
+    let mut whole = 0;
+    let summary = read_log(&killed, |msg| {
+        whole += (msg.topic == Topic::Snapshots) as usize;
+        Ok(Flow::Continue)
+    })
+    .unwrap();
+    assert_eq!(whole, produced.snapshots.len() - 1);
+    assert!(!summary.complete() && summary.collisions == produced.collisions.len() as u64);
+    assert!(
+        summary
+            .damage
+            .as_deref()
+            .unwrap_or("")
+            .contains("ends after"),
+        "{summary:?}"
+    );
+    // Recovered, its whole snapshots are written in pieces again, and it replays.
+    let recovered = dir.join("recovered.mcap");
+    granlog::analysis::recover::recover(&killed, &recovered, false).unwrap();
+    let summary = read_log(&recovered, |_| Ok(Flow::Continue)).unwrap();
+    assert!(summary.complete(), "{summary:?}");
+    assert_eq!(summary.snapshots, produced.snapshots.len() as u64 - 1);
+    assert_eq!(summary.messages["/snapshots"], 3 * summary.snapshots);
+    let verified = granlog::analysis::verify::verify_log(&recovered, |_| {}).unwrap();
+    assert!(verified.mismatch.is_none(), "{verified:?}");
+}
