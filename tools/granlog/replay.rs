@@ -128,10 +128,10 @@ fn verify(args: &ReplayArgs) -> Result<Outcome> {
         }
         None => {
             crate::outln!(
-                "verified: {} collision records replayed; {} snapshots and {} energy samples reproduced bit for bit",
+                "verified: {} collision records replayed; {} and {} reproduced bit for bit",
                 v.records,
-                v.snapshots.saturating_sub(1),
-                v.samples
+                plural(v.snapshots.saturating_sub(1), "snapshot"),
+                plural(v.samples, "energy sample")
             );
             crate::outln!(
                 "  and{} the sample times and snapshot marks recomputed from the config, the end \
@@ -142,6 +142,19 @@ fn verify(args: &ReplayArgs) -> Result<Outcome> {
                     ""
                 }
             );
+            let resumed = v
+                .summary
+                .start
+                .as_ref()
+                .and_then(|s| s.pointer("/derived/resumed_from"));
+            if let Some(from) = resumed {
+                crate::outln!(
+                    "note: a resumed log; its first state, snapshot {} of {}, is taken as the log \
+                     it continues gave it (format 3 records nothing to check it against)",
+                    from.get("snapshot").map_or("?".into(), |v| v.to_string()),
+                    from.get("log").and_then(|v| v.as_str()).unwrap_or("?")
+                );
+            }
             if !v.summary.complete() {
                 crate::outln!(
                     "note: the log is not complete ({}); verified what it holds",
@@ -153,5 +166,14 @@ fn verify(args: &ReplayArgs) -> Result<Outcome> {
             }
             Ok(Outcome::Ok)
         }
+    }
+}
+
+/// "1 snapshot", "2 snapshots".
+fn plural(n: u64, what: &str) -> String {
+    if n == 1 {
+        format!("1 {what}")
+    } else {
+        format!("{n} {what}s")
     }
 }
