@@ -54,7 +54,7 @@ impl Output {
         };
         if let Ok(meta) = std::fs::metadata(path) {
             if meta.is_dir() {
-                return Err(Error::config(
+                return Err(Error::argument(
                     "out",
                     format!("{} is a directory; give a file name", path.display()),
                 ));
@@ -88,7 +88,7 @@ impl Output {
         match file.try_lock() {
             Ok(()) => {}
             Err(std::fs::TryLockError::WouldBlock) => {
-                return Err(Error::config(
+                return Err(Error::argument(
                     "out",
                     format!(
                         "another program is writing {} ({} is locked)",
@@ -101,7 +101,7 @@ impl Output {
         }
         let left = file.metadata().map_err(io(&partial))?.len();
         if left > 0 && !force && on_failure == OnFailure::Keep {
-            return Err(Error::config(
+            return Err(Error::argument(
                 "out",
                 format!(
                     "{} holds {left} bytes a run that did not finish left behind: recover \
@@ -166,7 +166,7 @@ impl Output {
         };
         moved.map_err(|e| {
             if e.kind() == std::io::ErrorKind::AlreadyExists {
-                Error::config(
+                Error::argument(
                     "out",
                     format!(
                         "{} appeared while it was written; the complete file is {}",

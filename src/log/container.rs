@@ -330,6 +330,14 @@ impl Pass {
             let opcode = head[0];
             let len = u64::from_le_bytes(head[1..].try_into().unwrap());
             let left = self.limits.file.saturating_sub(r.offset);
+            // The writer puts a chunk's length in when it closes the chunk: a run
+            // killed while it filled one leaves the placeholder.
+            if len == u64::MAX && opcode == op::CHUNK {
+                return Err(Stop::Damage(format!(
+                    "the chunk at byte {at} was never closed (the writer stopped while it \
+                     filled it; {left} bytes after its start)"
+                )));
+            }
             if len > left {
                 return Err(Stop::Damage(format!(
                     "the record at byte {at} (opcode 0x{opcode:02x}) claims {len} bytes, \

@@ -47,8 +47,22 @@ pub fn refuse_same_file(
     output: &std::path::Path,
     what: &str,
 ) -> crate::Result<()> {
+    // The output is written under its partial name first: that must not be the input
+    // either (`granlog recover NAME.mcap.partial NAME.mcap`).
+    let partial = crate::output::partial_path(output);
+    if same_file(input, &partial) {
+        return Err(crate::Error::argument(
+            "out",
+            format!(
+                "{what} is written as {} first, which is the input: give another output \
+                 (e.g. {})",
+                partial.display(),
+                output.with_extension("recovered.mcap").display()
+            ),
+        ));
+    }
     if same_file(input, output) {
-        return Err(crate::Error::config(
+        return Err(crate::Error::argument(
             "out",
             format!(
                 "{what} would overwrite {} (the same file{}): give another output",

@@ -362,3 +362,29 @@ fn diff_at_zero_tolerance_tells_minus_zero_from_zero_and_compares_message_times(
         String::from_utf8_lossy(&o.stdout)
     );
 }
+
+/// `granlog recover k.mcap.partial k.mcap`, the obvious call after a killed run, would
+/// write the recovered log as k.mcap.partial, its own input: refused, the partial file
+/// untouched; recovered to another name it verifies.
+#[test]
+fn recovering_a_partial_file_to_its_own_final_name_is_refused() {
+    let dir = temp_dir("recover-own-partial");
+    let mut child = crate::common::start_long_run(&dir, "k.mcap", 2000, 1500);
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let partial = std::fs::read(dir.join("k.mcap.partial")).unwrap();
+    assert!(
+        partial.len() > 10_000,
+        "the killed run wrote {} bytes",
+        partial.len()
+    );
+    let o = granlog(&["recover", "k.mcap.partial", "k.mcap"], &dir);
+    assert_refused(&o, "k.mcap.partial");
+    assert!(stderr(&o).contains("is the input"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(dir.join("k.mcap.partial")).unwrap(), partial);
+    assert!(!dir.join("k.mcap").exists());
+    let o = granlog(&["recover", "k.mcap.partial", "k2.mcap"], &dir);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let o = granlog(&["replay", "k2.mcap", "--verify"], &dir);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+}
