@@ -475,11 +475,20 @@ impl Config {
                 crate::physics::theory::haff_rate(eps, self.eta, self.sigma, self.mass, self.t0);
             if rate > 0.0 && eps < 1.0 {
                 let t = ((cpp * (1.0 - eps * eps) / 4.0).exp() - 1.0) / rate;
-                if t / dt > 1e7 {
+                let advice = "consider --until-time, --t-floor or --sample-dt none (in a \
+                              config: stop.until_time, stop.t_floor, record.sample_dt = null)";
+                if !t.is_finite() {
+                    out.push(format!(
+                        "by Haff's law this gas reaches {cpp} collisions per particle only at a \
+                         time beyond any number (e^{:.0} mean free times), with an energy \
+                         sample every {dt} until then: {advice}",
+                        cpp * (1.0 - eps * eps) / 4.0
+                    ));
+                } else if t / dt > 1e7 {
                     out.push(format!(
                         "by Haff's law this gas reaches {cpp} collisions per particle only at t ~ \
                          {t:.1e}, with an energy sample every {dt} until then ({:.1e} samples): \
-                         consider stop.until_time, stop.t_floor or record.sample_dt = null",
+                         {advice}",
                         t / dt
                     ));
                 }

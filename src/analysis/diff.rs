@@ -480,7 +480,11 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
         if let Some(damage) = &summary.damage {
             return Err(Error::bad_log(
                 path,
-                format!("damaged ({damage}); diff compares whole logs (granlog info says more)"),
+                format!(
+                    "damaged ({damage}); diff compares whole logs: recover it first \
+                     (granlog recover {} NEW.mcap) and compare the copy",
+                    path.display()
+                ),
             ));
         }
     }

@@ -850,7 +850,8 @@ pub(crate) fn check_metadata(s: &LogSummary) -> Option<Mismatch> {
     check_header(s).or_else(|| check_metadata_record(s))
 }
 
-/// The MCAP header's library string against the start message's version. A recovered
+/// The MCAP header's library string against the start message's version, when granlog
+/// wrote the file (another tool's rewrite names that tool). A recovered
 /// log's header names the program that recovered it (`granlog recover` writes its own
 /// library string), which may be another version than the one that recorded it.
 fn check_header(s: &LogSummary) -> Option<Mismatch> {
@@ -860,6 +861,11 @@ fn check_header(s: &LogSummary) -> Option<Mismatch> {
         .end
         .as_ref()
         .is_some_and(|e| e.stop_reason == StopReason::Recovered);
+    // A file rewritten by another MCAP tool (`mcap sort`, `filter`, `recover`) names
+    // that tool: nothing to compare, the records are what is verified.
+    if !s.library.starts_with("granlog ") {
+        return None;
+    }
     if s.library != format!("granlog {version}")
         && !(recovered && s.library == crate::log::format::LIBRARY)
     {

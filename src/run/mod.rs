@@ -198,8 +198,9 @@ fn sampling_warning(config: &Config, samples: u64, collisions: u64, t: f64) -> O
         format!(
             "{samples} energy samples but only {collisions} collisions by t = {t:.3e}: the gas \
              has nearly stopped colliding, and the linear sample grid (record.sample_dt = {dt}) \
-             adds a sample every {dt}; a stop.until_time or stop.t_floor, or \
-             record.sample_dt = null (the logarithmic grid only), ends such a run"
+             adds a sample every {dt}; --until-time or --t-floor, or --sample-dt none (the \
+             logarithmic grid only; in a config stop.until_time, stop.t_floor, \
+             record.sample_dt = null), ends such a run"
         )
     })
 }

@@ -519,3 +519,58 @@ fn the_command_line_states_defaults_and_reaches_the_sample_grid() {
         "no completion script"
     );
 }
+
+/// What a new user met after the README (second trial): a log rewritten by another MCAP
+/// tool verifies (its header names that tool); `diff --ignore` takes a comma list; a
+/// recovered log's engine counts are said to be unknown, not 0; verify of a log without
+/// its end message does not claim to have checked one; a damaged log given to diff is
+/// pointed at recover.
+#[test]
+fn second_trial_of_the_readme() {
+    let dir = temp_dir("second-trial");
+    let run = |args: &[&str]| {
+        let o = granlog(args, &dir);
+        assert_eq!(o.status.code(), Some(0), "{args:?}: {}", stderr(&o));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    run(&[
+        "run",
+        "--n",
+        "500",
+        "--until-cpp",
+        "20",
+        "--out",
+        "a.mcap",
+        "-q",
+    ]);
+    crate::common::copy_log(&dir.join("a.mcap"), &dir.join("copy.mcap"), true, |m| {
+        Some(m.data.to_vec())
+    });
+    assert!(run(&["replay", "copy.mcap", "--verify"]).starts_with("verified"));
+    let o = granlog(
+        &[
+            "diff",
+            "a.mcap",
+            "copy.mcap",
+            "--ignore",
+            "log_time,publish_time",
+        ],
+        &dir,
+    );
+    assert_ne!(
+        o.status.code(),
+        Some(2),
+        "a comma list is refused: {}",
+        stderr(&o)
+    );
+    let bytes = std::fs::read(dir.join("a.mcap")).unwrap();
+    std::fs::write(dir.join("cut.mcap"), &bytes[..bytes.len() / 2]).unwrap();
+    let verified = run(&["replay", "cut.mcap", "--verify"]);
+    assert!(!verified.contains("the end message"), "{verified}");
+    let o = granlog(&["diff", "a.mcap", "cut.mcap"], &dir);
+    assert_refused(&o, "diff of a cut log");
+    assert!(stderr(&o).contains("granlog recover"), "{}", stderr(&o));
+    run(&["recover", "cut.mcap", "rec.mcap"]);
+    let info = run(&["info", "rec.mcap"]);
+    assert!(info.contains("events unknown (recovered)"), "{info}");
+}

@@ -27,11 +27,11 @@ pub struct DiffArgs {
     /// Absolute tolerance on floating-point values.
     #[arg(long = "abs", default_value_t = 0.0)]
     abs_tol: f64,
-    /// Fields to leave out (repeatable): collision fields t, i, j, g, eps; sample fields
+    /// Fields to leave out (repeatable, or comma separated): collision fields t, i, j, g, eps; sample fields
     /// such as events; snapshot fields such as index or x; message times log_time and
     /// publish_time; /run keys such as config.seed, start.version or end.events (a key
     /// leaves out everything below it). An unknown name is refused.
-    #[arg(long, value_name = "FIELD")]
+    #[arg(long, value_name = "FIELD", value_delimiter = ',')]
     ignore: Vec<String>,
     /// Compare statistically (for runs that are not event-identical, e.g. other seeds):
     /// T(t) on a common time grid and the velocity distributions.
@@ -118,7 +118,12 @@ fn render_report(r: &DiffReport) -> String {
         let _ = writeln!(o, "metadata {k}: {a} vs {b}");
     }
     for (t, a, b) in &r.channels {
-        let _ = writeln!(o, "channel {t}: {a} messages vs {b}");
+        let unit = if t == "/snapshots" {
+            "snapshots"
+        } else {
+            "messages"
+        };
+        let _ = writeln!(o, "channel {t}: {a} {unit} vs {b}");
     }
     if let Some(d) = &r.first_divergence {
         if d.field == "length" {

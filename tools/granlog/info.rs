@@ -184,12 +184,18 @@ fn render_info(s: &LogSummary) -> String {
         line("time span", format!("{a} .. {b}"));
     }
     if let Some(end) = &s.end {
+        // A recovered log's engine counts are unknown (its end message says 0).
+        let events = if end.stop_reason == granlog::run::observer::StopReason::Recovered {
+            "events unknown (recovered)".to_string()
+        } else {
+            format!(
+                "{} events ({} cell crossings, {} stale predictions)",
+                end.events, end.cell_crossings, end.invalidated
+            )
+        };
         line(
             "end",
-            format!(
-                "t = {}, T = {:.6e}, {} events ({} cell crossings, {} stale predictions)",
-                end.t, end.temperature, end.events, end.cell_crossings, end.invalidated
-            ),
+            format!("t = {}, T = {:.6e}, {events}", end.t, end.temperature),
         );
     }
     out

@@ -134,12 +134,16 @@ fn verify(args: &ReplayArgs) -> Result<Outcome> {
                 plural(v.samples, "energy sample")
             );
             crate::outln!(
-                "  and{} the sample times and snapshot marks recomputed from the config, the end \
-                 message and the file's own counts",
+                "  and{} the sample times and snapshot marks recomputed from the config{}",
                 if v.initial_state_regenerated {
                     " the initial state drawn again from the seed,"
                 } else {
                     ""
+                },
+                if v.summary.end.is_some() {
+                    ", the end message and the file's own counts"
+                } else {
+                    " (the log has no end message)"
                 }
             );
             let resumed = v
