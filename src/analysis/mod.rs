@@ -6,6 +6,7 @@
 //! grid, the physics.
 
 pub mod diff;
+pub mod export;
 pub mod recover;
 pub mod render;
 pub mod replay;

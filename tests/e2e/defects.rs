@@ -439,8 +439,8 @@ fn messages_say_what_is_wrong() {
     let o = granlog(&["replay", "l.mcap", "--at", "2", "--out", "-"], &dir);
     assert_eq!(o.status.code(), Some(0));
     let table = String::from_utf8_lossy(&o.stdout);
-    assert!(table.lines().nth(1) == Some("id,x,y,vx,vy"), "{table}");
-    assert_eq!(table.lines().count(), 302);
+    assert!(table.lines().next() == Some("id,x,y,vx,vy"), "{table}");
+    assert_eq!(table.lines().count(), 301);
     assert!(!dir.join("-").exists());
     // clap's tip is kept in the one line.
     let o = granlog(&["run", "--nn", "3"], &dir);

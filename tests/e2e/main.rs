@@ -8,6 +8,7 @@ mod common;
 mod damage;
 mod defects;
 mod diff;
+mod export;
 mod golden;
 mod integrity;
 mod layers;

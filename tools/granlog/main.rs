@@ -6,6 +6,7 @@
 
 mod bench;
 mod diff;
+mod export;
 mod info;
 mod out;
 mod recover;
@@ -42,6 +43,9 @@ enum Command {
     Stats(stats::StatsArgs),
     /// Pictures from the log alone: snapshots of the disks, plots of the statistics.
     Render(render::RenderArgs),
+    /// States and statistics for other tools: extended XYZ (OVITO, ASE), CSV (pandas),
+    /// a companion MCAP for Foxglove.
+    Export(export::ExportArgs),
     /// Compare two logs: exit 0 equal (within tolerance), 1 different, 2 error.
     Diff(diff::DiffArgs),
     /// Copy what is readable of an unfinished log (killed run, full disk) into a
@@ -100,6 +104,7 @@ fn main() -> ExitCode {
         Command::Stats(args) => stats::stats(args),
         Command::Render(args) => render::render(args),
         Command::Diff(args) => diff::diff(args),
+        Command::Export(args) => export::export(args),
         Command::Recover(args) => recover::recover(args),
         Command::Bench(args) => bench::bench(args),
         Command::Completions { shell } => {

@@ -67,8 +67,7 @@ pub fn replay(args: ReplayArgs) -> Result<Outcome> {
         snap.collisions,
         2.0 * snap.collisions as f64 / n as f64
     );
-    let l = granlog::physics::theory::box_length(config.n, config.eta, config.sigma);
-    let table = csv_table(t, l, &snap);
+    let table = csv_table(&snap);
     if to_stdout {
         // The table alone on stdout, the summary on stderr.
         crate::say(&summary);
@@ -90,26 +89,12 @@ pub fn replay(args: ReplayArgs) -> Result<Outcome> {
     Ok(Outcome::Ok)
 }
 
-/// The state as CSV: a comment line with its time and box, then `id,x,y,vx,vy`, every
-/// number printed so that it reads back to the same f64.
-fn csv_table(t: f64, l: f64, snap: &granlog::log::Snapshot) -> String {
-    use std::fmt::Write as _;
-    let mut w = String::with_capacity(snap.len() * 90 + 200);
-    let _ = writeln!(
-        w,
-        "# granlog state at t = {t}, {} collisions; positions wrapped into [0, L), L = {l}",
-        snap.collisions
-    );
-    let _ = writeln!(w, "id,x,y,vx,vy");
-    for k in 0..snap.len() {
-        // {:?} prints the shortest text that reads back to the same f64.
-        let _ = writeln!(
-            w,
-            "{k},{:?},{:?},{:?},{:?}",
-            snap.x[k], snap.y[k], snap.vx[k], snap.vy[k]
-        );
-    }
-    w
+/// The state as plain CSV `id,x,y,vx,vy` (what `granlog export --format csv` writes),
+/// every number printed so that it reads back to the same f64.
+fn csv_table(snap: &granlog::log::Snapshot) -> String {
+    let mut w = Vec::with_capacity(snap.len() * 90 + 20);
+    granlog::analysis::export::csv::write_state(&mut w, snap).expect("writing to memory");
+    String::from_utf8(w).expect("CSV is ASCII")
 }
 
 fn verify(args: &ReplayArgs) -> Result<Outcome> {
