@@ -479,10 +479,11 @@ impl Config {
                               config: stop.until_time, stop.t_floor, record.sample_dt = null)";
                 if !t.is_finite() {
                     out.push(format!(
-                        "by Haff's law this gas reaches {cpp} collisions per particle only at a \
-                         time beyond any number (e^{:.0} mean free times), with an energy \
-                         sample every {dt} until then: {advice}",
-                        cpp * (1.0 - eps * eps) / 4.0
+                        "by Haff's law this gas reaches {cpp} collisions per particle only at \
+                         t = (e^{:.0} - 1) t_H, with Haff's time t_H = {:.3e}: beyond any \
+                         number, with an energy sample every {dt} until then: {advice}",
+                        cpp * (1.0 - eps * eps) / 4.0,
+                        1.0 / rate
                     ));
                 } else if t / dt > 1e7 {
                     out.push(format!(
