@@ -1,0 +1,182 @@
+"""Read granlog logs into numpy and pandas.
+
+    import granlog
+    log = granlog.open("granlog.mcap")
+    log.config, log.derived, log.status      # dicts; status: complete / not finalized / damaged
+    log.energy                               # pandas DataFrame, one row per energy sample
+    c = log.collisions(t0=100.0, t1=200.0)   # dict of numpy arrays index, t, i, j, g, eps
+    for piece in log.iter_collisions(): ...  # the same, piece by piece, bounded memory
+    log.snapshots[2]                         # a snapshot: t, collisions, x, y, vx, vy, ...
+    s = log.state_at(5000.0)                 # the exact state, bit for bit `granlog replay --at`
+    log.stats()                              # the `granlog stats` tables as DataFrames
+
+Everything is done by the granlog library (the Rust code of the `granlog` command):
+reading and checking the log, decoding its binary columns, exact replay, statistics.
+Errors are granlog's one-line messages, as ValueError (OSError for I/O).
+"""
+
+import json
+from collections.abc import Sequence
+from os import PathLike
+from typing import Dict, Iterator, Optional, Union
+
+import numpy as np
+import pandas as pd
+
+from . import _granlog
+
+__version__ = _granlog.VERSION
+__all__ = ["open", "Log", "State"]
+
+PathType = Union[str, PathLike]
+
+
+class State:
+    """The state of all N disks at one time: `t`, `collisions` (before it), and numpy
+    arrays `x`, `y` (at t, wrapped into [0, L)), `vx`, `vy`, the engine's reference
+    columns `x_ref`, `y_ref`, `t_ref`, and `n_coll` (each disk's collisions so far)."""
+
+    def __init__(self, d: dict):
+        self.index = d["index"]
+        self.t = d["t"]
+        self.collisions = d["collisions"]
+        for k in ("x", "y", "vx", "vy", "x_ref", "y_ref", "t_ref", "n_coll"):
+            setattr(self, k, d[k])
+
+    def __len__(self) -> int:
+        return len(self.x)
+
+    @property
+    def temperature(self) -> float:
+        """T = m Σ v² / (2N) in units of T0, with m = 1 (multiply by the config's mass)."""
+        return float(np.sum(self.vx * self.vx + self.vy * self.vy) / (2 * len(self)))
+
+    def frame(self) -> pd.DataFrame:
+        """The state as a DataFrame, one row per disk id."""
+        return pd.DataFrame({"x": self.x, "y": self.y, "vx": self.vx, "vy": self.vy})
+
+    def __repr__(self) -> str:
+        return f"State(t={self.t!r}, collisions={self.collisions}, N={len(self)})"
+
+
+class _Snapshots(Sequence):
+    """The log's snapshots, read one at a time when asked for."""
+
+    def __init__(self, path: str, heads: dict):
+        self._path = path
+        self.index = heads["index"]
+        self.t = heads["t"]
+        self.collisions = heads["collisions"]
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def __getitem__(self, k):
+        if isinstance(k, slice):
+            return [self[i] for i in range(*k.indices(len(self)))]
+        if k < 0:
+            k += len(self)
+        if not 0 <= k < len(self):
+            raise IndexError(f"snapshot {k} of {len(self)}")
+        return State(_granlog.snapshot(self._path, int(self.index[k])))
+
+    def __repr__(self) -> str:
+        return f"<{len(self)} snapshots at t = {self.t.tolist()}>"
+
+
+class Log:
+    """A granlog log, read once through on opening (the start and end messages, every
+    energy sample, where the snapshots are); collisions, snapshots and states are read
+    when asked for."""
+
+    def __init__(self, path: PathType):
+        self.path = str(path)
+        s = _granlog.read_summary(self.path)
+        start = json.loads(s["start"]) if s["start"] else {}
+        self.start = start
+        self.end: Optional[dict] = json.loads(s["end"]) if s["end"] else None
+        self.config: dict = start.get("config", {})
+        self.derived: dict = start.get("derived", {})
+        self.format_version = start.get("format_version")
+        self.first_collision: int = s["first_collision"]
+        self.n_collisions: int = s["collisions"]
+        self.damage: Optional[str] = s["damage"]
+        if s["complete"]:
+            status = "complete"
+        elif s["damage"] and s["finalized"]:
+            status = "damaged"
+        elif s["damage"] or not s["finalized"]:
+            status = "not finalized"
+        else:
+            status = "unfinished"
+        self.status = {
+            "status": status,
+            "complete": s["complete"],
+            "finalized": s["finalized"],
+            "damage": s["damage"],
+            "stop_reason": self.end.get("stop_reason") if self.end else None,
+        }
+        e = s["energy"]
+        self.energy = pd.DataFrame(
+            {
+                "t": e["t"],
+                "T": e["T"],
+                "kinetic": e["kinetic"],
+                "collisions": e["collisions"],
+                "cpp": e["cpp"],
+                "dissipated": e["dissipated"],
+                "px": e["px"],
+                "py": e["py"],
+                "events": e["events"].astype(np.int64),
+                "grid": e["grid"],
+            }
+        )
+        self.snapshots = _Snapshots(self.path, s["snapshots"])
+
+    def iter_collisions(
+        self, t0: float = -np.inf, t1: float = np.inf, piece: int = 1 << 22
+    ) -> Iterator[Dict[str, np.ndarray]]:
+        """The collision records with t0 <= t <= t1 in run order, as dicts of numpy arrays
+        (`index` the run index, `t`, `i`, `j`, `g`, `eps`) of about `piece` records each;
+        the log is read ahead on a thread of its own, at most two pieces ahead."""
+        return iter(_granlog.CollisionPieces(self.path, float(t0), float(t1), int(piece)))
+
+    def collisions(self, t0: float = -np.inf, t1: float = np.inf) -> Dict[str, np.ndarray]:
+        """The collision records with t0 <= t <= t1, all in one dict of numpy arrays."""
+        pieces = list(self.iter_collisions(t0, t1))
+        names = ("index", "t", "i", "j", "g", "eps")
+        if not pieces:
+            dtypes = (np.uint64, np.float64, np.uint32, np.uint32, np.float64, np.float64)
+            return {k: np.empty(0, dtype=d) for k, d in zip(names, dtypes)}
+        return {k: np.concatenate([p[k] for p in pieces]) for k in names}
+
+    def state_at(self, t: float) -> State:
+        """The exact state at time t: the last snapshot before t, then every record up to
+        t, applied with the engine's own collision function (`granlog replay --at`)."""
+        return State(_granlog.state_at(self.path, float(t)))
+
+    def stats(self, bins_per_decade: int = 5, marks_cpp=()) -> Dict[str, object]:
+        """`granlog stats` as DataFrames: `temperature` (T(t) against theory),
+        `collisions` (per time bin), `snapshots` (a2, tails, density variance,
+        clustering), and the rest (theory constants) as they are."""
+        s = json.loads(_granlog.stats(self.path, int(bins_per_decade), [float(m) for m in marks_cpp]))
+        out: Dict[str, object] = {}
+        for k, v in s.items():
+            if isinstance(v, list) and v and isinstance(v[0], dict):
+                out[k] = pd.DataFrame(v)
+            else:
+                out[k] = v
+        return out
+
+    def __repr__(self) -> str:
+        c = self.config
+        return (
+            f"<granlog log {self.path}: N = {c.get('n')}, eta = {c.get('eta')}, "
+            f"{self.n_collisions} collision records, {len(self.energy)} energy samples, "
+            f"{len(self.snapshots)} snapshots, {self.status['status']}>"
+        )
+
+
+def open(path: PathType) -> Log:  # noqa: A001 (the name users expect)
+    """Opens a granlog log."""
+    return Log(path)
