@@ -777,20 +777,7 @@ impl<'a> Verifier<'a> {
 /// The end message's counts against what the log holds (the reader checks them in a
 /// finalized log only).
 fn check_counts(s: &LogSummary, end: &RunEnd) -> Option<Mismatch> {
-    let held = [
-        (
-            "collisions",
-            end.collisions,
-            s.first_collision + s.collisions,
-        ),
-        ("snapshots", end.snapshots, s.snapshots),
-        ("energy samples", end.samples, s.samples),
-    ];
-    let (what, said, held) = held.into_iter().find(|(_, said, held)| said != held)?;
-    Some(mismatch(
-        "the /run end message",
-        format!("it counts {said} {what}, the log holds {held}"),
-    ))
+    crate::log::end_counts_differ(s, end).map(|m| mismatch("the /run end message", m))
 }
 
 /// The first snapshot of a new run against the initial state drawn afresh from its config.

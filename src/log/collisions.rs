@@ -162,60 +162,73 @@ impl CollisionBatch {
         Ok((version, first_index, n))
     }
 
-    /// The time column of a checked message.
-    fn times(version: u32, data: &[u8], n: usize) -> Vec<f64> {
-        let col = &data[COLLISION_HEADER..COLLISION_HEADER + 8 * n];
-        if version == 1 {
-            return plain(col).map(f64::from_le_bytes).collect();
-        }
-        let mut bits = 0u64;
-        get_planes(col, n)
-            .map(|d| {
-                bits = bits.wrapping_add(u64::from_le_bytes(d));
-                f64::from_bits(bits)
-            })
-            .collect()
-    }
-
     /// Reads only what a summary needs, without decoding the other columns.
     pub fn peek(data: &[u8]) -> Result<BatchHeader, String> {
         let (version, first_index, count) = Self::header(data)?;
-        let t = Self::times(version, data, count);
+        let col = &data[COLLISION_HEADER..COLLISION_HEADER + 8 * count];
+        // The first and last time only: layout 2's last is the running sum of every
+        // difference, summed without keeping the others.
+        let span = (count > 0).then(|| {
+            if version == 1 {
+                let mut values = plain(col).map(f64::from_le_bytes);
+                let first = values.next().expect("count > 0");
+                (first, values.last().unwrap_or(first))
+            } else {
+                let mut deltas = get_planes(col, count).map(u64::from_le_bytes);
+                let first = deltas.next().expect("count > 0");
+                let last = deltas.fold(first, u64::wrapping_add);
+                (f64::from_bits(first), f64::from_bits(last))
+            }
+        });
         Ok(BatchHeader {
             first_index,
             count,
-            span: (count > 0).then(|| (t[0], t[count - 1])),
+            span,
         })
     }
 
     /// Decodes a message (layout 1 or 2); `Err` says what is wrong, never panics.
     pub fn decode(data: &[u8]) -> Result<Self, String> {
+        let mut batch = CollisionBatch::default();
+        batch.first_index = Self::decode_append(data, &mut batch)?.0;
+        Ok(batch)
+    }
+
+    /// Decodes a message onto the end of `out`'s columns (its `first_index` left as it
+    /// is), for readers that gather many batches into one set of columns without a
+    /// batch of their own in between; returns the message's first run index and count.
+    pub fn decode_append(data: &[u8], out: &mut CollisionBatch) -> Result<(u64, usize), String> {
         let (version, first_index, n) = Self::header(data)?;
-        let t = Self::times(version, data, n);
         let col = |k: usize, width: usize| {
-            let at = COLLISION_HEADER + 8 * n + k;
+            let at = COLLISION_HEADER + k;
             &data[at..at + width * n]
         };
-        let (ci, cj, cg, ce) = (col(0, 4), col(4 * n, 4), col(8 * n, 8), col(16 * n, 8));
-        Ok(if version == 1 {
-            CollisionBatch {
-                first_index,
-                t,
-                i: plain(ci).map(u32::from_le_bytes).collect(),
-                j: plain(cj).map(u32::from_le_bytes).collect(),
-                g: plain(cg).map(f64::from_le_bytes).collect(),
-                eps: plain(ce).map(f64::from_le_bytes).collect(),
-            }
+        let (ct, ci, cj, cg, ce) = (
+            col(0, 8),
+            col(8 * n, 4),
+            col(12 * n, 4),
+            col(16 * n, 8),
+            col(24 * n, 8),
+        );
+        if version == 1 {
+            out.t.extend(plain(ct).map(f64::from_le_bytes));
+            out.i.extend(plain(ci).map(u32::from_le_bytes));
+            out.j.extend(plain(cj).map(u32::from_le_bytes));
+            out.g.extend(plain(cg).map(f64::from_le_bytes));
+            out.eps.extend(plain(ce).map(f64::from_le_bytes));
         } else {
-            CollisionBatch {
-                first_index,
-                t,
-                i: get_planes(ci, n).map(u32::from_le_bytes).collect(),
-                j: get_planes(cj, n).map(u32::from_le_bytes).collect(),
-                g: get_planes(cg, n).map(f64::from_le_bytes).collect(),
-                eps: get_planes(ce, n).map(f64::from_le_bytes).collect(),
-            }
-        })
+            // t: the running sum of the stored bit-pattern differences.
+            let mut bits = 0u64;
+            out.t.extend(get_planes(ct, n).map(|d| {
+                bits = bits.wrapping_add(u64::from_le_bytes(d));
+                f64::from_bits(bits)
+            }));
+            out.i.extend(get_planes(ci, n).map(u32::from_le_bytes));
+            out.j.extend(get_planes(cj, n).map(u32::from_le_bytes));
+            out.g.extend(get_planes(cg, n).map(f64::from_le_bytes));
+            out.eps.extend(get_planes(ce, n).map(f64::from_le_bytes));
+        }
+        Ok((first_index, n))
     }
 }
 

@@ -14,7 +14,7 @@ pub mod snapshot;
 pub mod writer;
 
 pub use collisions::{CollisionBatch, CollisionRecord};
-pub use reader::{read_log, read_log_from, Flow, LogMessage, LogSummary, Topic};
+pub use reader::{end_counts_differ, read_log, read_log_from, Flow, LogMessage, LogSummary, Topic};
 pub use snapshot::{Snapshot, SnapshotJoiner};
 pub use writer::Recorder;
 

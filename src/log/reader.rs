@@ -322,29 +322,32 @@ fn unknown_layout(topic: Topic, data: &[u8]) -> Option<String> {
 
 /// What a finalized file says of itself that its data does not bear out: the end
 /// message's counts, the summary's message and chunk counts.
+/// The end message's counts (collisions, snapshots, energy samples) against what the
+/// log holds: the first that differs, in words.
+pub fn end_counts_differ(s: &LogSummary, end: &RunEnd) -> Option<String> {
+    let held = [
+        (
+            "collisions",
+            end.collisions,
+            s.first_collision + s.collisions,
+        ),
+        ("snapshots", end.snapshots, s.snapshots),
+        ("energy samples", end.samples, s.samples),
+    ];
+    let (what, said, held) = held.into_iter().find(|(_, said, held)| said != held)?;
+    Some(format!(
+        "the end message counts {said} {what}, the log holds {held}"
+    ))
+}
+
 fn inconsistency(
     s: &LogSummary,
     statistics: Option<&Statistics>,
     per_channel: &BTreeMap<u16, u64>,
     chunks: u32,
 ) -> Option<String> {
-    if let Some(end) = &s.end {
-        let held = [
-            (
-                "collisions",
-                end.collisions,
-                s.first_collision + s.collisions,
-            ),
-            ("snapshots", end.snapshots, s.snapshots),
-            ("energy samples", end.samples, s.samples),
-        ];
-        for (what, said, held) in held {
-            if said != held {
-                return Some(format!(
-                    "the end message counts {said} {what}, the log holds {held}"
-                ));
-            }
-        }
+    if let Some(m) = s.end.as_ref().and_then(|end| end_counts_differ(s, end)) {
+        return Some(m);
     }
     let stats = statistics?;
     let messages: u64 = per_channel.values().sum();

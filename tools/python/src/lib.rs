@@ -56,10 +56,17 @@ fn read_summary<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDi
                         grid.push(s.grid);
                     }
                     Topic::Snapshots => {
-                        let s = m.snapshot().map_err(|e| Error::bad_log(&path, e))?;
-                        heads.0.push(s.index);
-                        heads.1.push(s.time);
-                        heads.2.push(s.collisions);
+                        // Its header only (every layout: version, count, collisions,
+                        // time, index; docs/format.md), the columns when asked for.
+                        let d = m.data;
+                        let word = |at: usize| {
+                            d.get(at..at + 8)
+                                .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+                                .ok_or_else(|| Error::bad_log(&path, "a short /snapshots message"))
+                        };
+                        heads.2.push(word(8)?);
+                        heads.1.push(f64::from_bits(word(16)?));
+                        heads.0.push(word(24)?);
                     }
                     _ => {}
                 }
@@ -108,41 +115,33 @@ fn read_summary<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDi
     Ok(d)
 }
 
-/// Columns of collision records gathered for Python.
-#[derive(Default)]
+/// Columns of collision records gathered for Python: the run indices and the records.
 struct Columns {
     index: Vec<u64>,
-    t: Vec<f64>,
-    i: Vec<u32>,
-    j: Vec<u32>,
-    g: Vec<f64>,
-    eps: Vec<f64>,
+    batch: granlog::log::CollisionBatch,
 }
 
 impl Columns {
     fn with_capacity(n: usize) -> Self {
         Columns {
             index: Vec::with_capacity(n),
-            t: Vec::with_capacity(n),
-            i: Vec::with_capacity(n),
-            j: Vec::with_capacity(n),
-            g: Vec::with_capacity(n),
-            eps: Vec::with_capacity(n),
+            batch: granlog::log::CollisionBatch::with_capacity(n),
         }
     }
 
     fn len(&self) -> usize {
-        self.t.len()
+        self.index.len()
     }
 
     fn into_dict(self, py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
         let d = PyDict::new(py);
+        let b = self.batch;
         d.set_item("index", self.index.into_pyarray(py))?;
-        d.set_item("t", self.t.into_pyarray(py))?;
-        d.set_item("i", self.i.into_pyarray(py))?;
-        d.set_item("j", self.j.into_pyarray(py))?;
-        d.set_item("g", self.g.into_pyarray(py))?;
-        d.set_item("eps", self.eps.into_pyarray(py))?;
+        d.set_item("t", b.t.into_pyarray(py))?;
+        d.set_item("i", b.i.into_pyarray(py))?;
+        d.set_item("j", b.j.into_pyarray(py))?;
+        d.set_item("g", b.g.into_pyarray(py))?;
+        d.set_item("eps", b.eps.into_pyarray(py))?;
         Ok(d)
     }
 }
@@ -161,63 +160,86 @@ impl CollisionPieces {
     fn new(path: PathBuf, t0: f64, t1: f64, size: usize) -> Self {
         let (tx, rx) = sync_channel::<Result<Columns, Error>>(2);
         let size = size.max(1);
-        std::thread::spawn(move || {
-            let capacity = size + 4096;
-            let mut piece = Columns::with_capacity(capacity);
-            let result = read_log(&path, |m| {
+        // Two stages on two threads: the reader (CRCs, decompression, the log's own
+        // checks) hands the raw batches on; the decoder unshuffles them into pieces.
+        let (raw_tx, raw_rx) = sync_channel::<Vec<u8>>(64);
+        let reader_path = path.clone();
+        let reader = std::thread::spawn(move || {
+            read_log(&reader_path, |m| {
                 if m.topic != Topic::Collisions {
                     return Ok(Flow::Continue);
                 }
-                let b = m.collisions().map_err(|e| Error::bad_log(&path, e))?;
-                if b.t.last().is_some_and(|&t| t < t0) {
-                    return Ok(Flow::Continue);
+                // Batches wholly before the window are not even copied (a look at their
+                // times costs as much as a decoding: only when the window has a start).
+                if t0 > f64::NEG_INFINITY {
+                    let head = granlog::log::CollisionBatch::peek(m.data)
+                        .map_err(|e| Error::bad_log(&reader_path, e))?;
+                    if head.span.is_some_and(|(_, last)| last < t0) {
+                        return Ok(Flow::Continue);
+                    }
                 }
-                let whole =
-                    b.t.first().is_some_and(|&t| t >= t0) && b.t.last().is_some_and(|&t| t <= t1);
-                if whole {
-                    // The whole batch in the window: its columns as they are.
-                    piece
-                        .index
-                        .extend(b.first_index..b.first_index + b.len() as u64);
-                    piece.t.extend_from_slice(&b.t);
-                    piece.i.extend_from_slice(&b.i);
-                    piece.j.extend_from_slice(&b.j);
-                    piece.g.extend_from_slice(&b.g);
-                    piece.eps.extend_from_slice(&b.eps);
-                } else {
-                    for k in 0..b.len() {
-                        let t = b.t[k];
-                        if t > t1 {
-                            return Ok(Flow::Stop);
+                // The decoder hung up (past the window, or Python let go): stop.
+                Ok(match raw_tx.send(m.data.to_vec()) {
+                    Ok(()) => Flow::Continue,
+                    Err(_) => Flow::Stop,
+                })
+            })
+        });
+        std::thread::spawn(move || {
+            let capacity = size + 4096;
+            let mut piece = Columns::with_capacity(capacity);
+            let mut decoded = || -> Result<(), Error> {
+                let mut b = granlog::log::CollisionBatch::default();
+                let bad = |e| Error::bad_log(&path, e);
+                for data in raw_rx.iter() {
+                    let head = granlog::log::CollisionBatch::peek(&data).map_err(bad)?;
+                    let whole = head.span.is_some_and(|(a, z)| a >= t0 && z <= t1);
+                    if whole {
+                        // The whole batch in the window: decoded straight onto the piece.
+                        let (first, n) =
+                            granlog::log::CollisionBatch::decode_append(&data, &mut piece.batch)
+                                .map_err(bad)?;
+                        piece.index.extend(first..first + n as u64);
+                    } else {
+                        b.t.clear();
+                        b.i.clear();
+                        b.j.clear();
+                        b.g.clear();
+                        b.eps.clear();
+                        b.first_index = granlog::log::CollisionBatch::decode_append(&data, &mut b)
+                            .map_err(bad)?
+                            .0;
+                        for k in 0..b.len() {
+                            let t = b.t[k];
+                            if t > t1 {
+                                return Ok(());
+                            }
+                            if t >= t0 {
+                                piece.index.push(b.first_index + k as u64);
+                                piece.batch.push(b.get(k));
+                            }
                         }
-                        if t >= t0 {
-                            piece.index.push(b.first_index + k as u64);
-                            piece.t.push(t);
-                            piece.i.push(b.i[k]);
-                            piece.j.push(b.j[k]);
-                            piece.g.push(b.g[k]);
-                            piece.eps.push(b.eps[k]);
+                    }
+                    if piece.len() >= size {
+                        let full = std::mem::replace(&mut piece, Columns::with_capacity(capacity));
+                        if tx.send(Ok(full)).is_err() {
+                            return Ok(()); // Python let go of the iterator
                         }
                     }
                 }
-                let full = piece.len() >= size;
-                if full
-                    && tx
-                        .send(Ok(std::mem::replace(
-                            &mut piece,
-                            Columns::with_capacity(capacity),
-                        )))
-                        .is_err()
-                {
-                    return Ok(Flow::Stop); // Python let go of the iterator
-                }
-                Ok(Flow::Continue)
-            });
+                Ok(())
+            };
+            let mut result = decoded();
+            drop(raw_rx);
+            // The reader's verdict (damage is no error: what was read is given).
+            if let Err(e) = reader.join().expect("the reader thread does not panic") {
+                result = result.and(Err(e));
+            }
             match result {
-                Ok(_) if piece.len() > 0 => {
+                Ok(()) if piece.len() > 0 => {
                     let _ = tx.send(Ok(piece));
                 }
-                Ok(_) => {}
+                Ok(()) => {}
                 Err(e) => {
                     let _ = tx.send(Err(e));
                 }

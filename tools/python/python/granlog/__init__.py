@@ -134,7 +134,7 @@ class Log:
         self.snapshots = _Snapshots(self.path, s["snapshots"])
 
     def iter_collisions(
-        self, t0: float = -np.inf, t1: float = np.inf, piece: int = 1 << 22
+        self, t0: float = -np.inf, t1: float = np.inf, piece: int = 1 << 16
     ) -> Iterator[Dict[str, np.ndarray]]:
         """The collision records with t0 <= t <= t1 in run order, as dicts of numpy arrays
         (`index` the run index, `t`, `i`, `j`, `g`, `eps`) of about `piece` records each;
