@@ -57,6 +57,13 @@ pub fn for_each_frame(
                         each(config, &snap)?;
                         found.push(snap.index);
                         done += 1;
+                        // Every snapshot asked for is in: the rest of the log is not read.
+                        if wanted
+                            .as_ref()
+                            .is_some_and(|w| w.iter().all(|i| found.contains(i)))
+                        {
+                            return Ok(Flow::Stop);
+                        }
                     }
                 }
                 Ok(Flow::Continue)
