@@ -108,6 +108,8 @@ pub struct Verifier<'a> {
     /// since before format 2; the collision rule is symmetric to the bit, so a record
     /// with its disks swapped would replay the same).
     format2: bool,
+    /// The log's format version.
+    format: u64,
     /// The last sample counted is the end sample, the last snapshot counted one off the
     /// marks: each holds only as the log's last, which its end message confirms.
     provisional_sample: bool,
@@ -146,6 +148,7 @@ impl<'a> Verifier<'a> {
             records: 0,
             regenerated: false,
             format2: false,
+            format: 0,
             provisional_sample: false,
             provisional_snapshot: false,
             mismatch: None,
@@ -273,8 +276,7 @@ impl<'a> Verifier<'a> {
             return Err(mismatch(what, "program is not granlog"));
         }
         if format >= 2 {
-            let units: std::collections::BTreeMap<&str, &str> =
-                crate::log::format::UNITS.into_iter().collect();
+            let units = crate::log::format::units(format);
             if v.get("units") != Some(&serde_json::json!(units)) {
                 return Err(mismatch(what, "units are not granlog's"));
             }
@@ -283,6 +285,7 @@ impl<'a> Verifier<'a> {
             }
         }
         self.format2 = format >= 2;
+        self.format = format;
         self.grid = Some(SampleGrid::new(&config));
         self.config = Some(config);
         self.start = Some(v);
@@ -311,6 +314,22 @@ impl<'a> Verifier<'a> {
                         what(),
                         format!("resumed_from says snapshot {said:?} (index, time, collisions)"),
                     ));
+                }
+                // Format 4 on, the state it took over is bound to the start message.
+                if self.format >= 4 {
+                    let digest = format!("{:016x}", snap.state_digest());
+                    match from.get("state_digest").and_then(Value::as_str) {
+                        Some(said) if said == digest => {}
+                        said => {
+                            return Err(mismatch(
+                                what(),
+                                format!(
+                                    "its state digest is {digest}, resumed_from says {}",
+                                    said.unwrap_or("none")
+                                ),
+                            ));
+                        }
+                    }
                 }
             }
             None => {
@@ -385,6 +404,19 @@ impl<'a> Verifier<'a> {
                 what,
                 "a new run has dissipated nothing at its start",
             ));
+        }
+        if resumed && self.format >= 4 {
+            let said = self
+                .start
+                .as_ref()
+                .and_then(|v| v.pointer("/derived/resumed_from/dissipated"))
+                .and_then(Value::as_f64);
+            if !said.is_some_and(|d| same(d, s.dissipated)) {
+                return Err(mismatch(
+                    what,
+                    format!("dissipated {}, resumed_from says {said:?}", s.dissipated),
+                ));
+            }
         }
         // The sum the bookkeeping starts from, if the sample holds (recover writes the
         // replay's sum into the end message of a copy that may lack the sample).

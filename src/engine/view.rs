@@ -118,4 +118,12 @@ pub struct ResumedFrom {
     pub time: f64,
     /// Collisions before it: the run index of this log's first collision record.
     pub collisions: u64,
+    /// The energy dissipated before it, the sum this run's bookkeeping starts from
+    /// (format 4 on; its start sample says the same).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dissipated: Option<f64>,
+    /// The digest of the snapshot it starts from, 16 hex digits
+    /// (`log::Snapshot::state_digest`; format 4 on): its first snapshot must match it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state_digest: Option<String>,
 }

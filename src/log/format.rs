@@ -1,10 +1,12 @@
-//! The log format (version 3): channel names, embedded schemas, units, and the MCAP
+//! The log format (version 4): channel names, embedded schemas, units, and the MCAP
 //! writer settings that make files byte-identical. The binary channels' layouts are
 //! encoded and decoded in [`super::collisions`] and [`super::snapshot`], on the column
 //! conventions of [`super::columns`]. Specified in `docs/format.md` and `schemas/`.
 
+use std::collections::BTreeMap;
+
 /// Version of the whole log format; bumped with any change to a channel.
-pub const FORMAT_VERSION: u32 = 3;
+pub const FORMAT_VERSION: u32 = 4;
 
 /// MCAP header profile.
 pub const PROFILE: &str = "granlog";
@@ -39,8 +41,8 @@ pub const COLUMNS_ENCODING: &str = "granlog.columns";
 
 /// Schema name and text of `/run`.
 pub const RUN_SCHEMA: (&str, &str) = (
-    "granlog.Run.v1",
-    include_str!("../../schemas/granlog.Run.v1.schema.json"),
+    "granlog.Run.v2",
+    include_str!("../../schemas/granlog.Run.v2.schema.json"),
 );
 /// Schema name and text of `/energy`.
 pub const ENERGY_SCHEMA: (&str, &str) = (
@@ -57,8 +59,25 @@ pub const SNAPSHOT_SCHEMA: (&str, &str) = (
     "granlog.Snapshot.v3",
     include_str!("../../schemas/granlog.Snapshot.v3.json"),
 );
-/// Units of the recorded quantities.
-pub const UNITS: [(&str, &str); 5] = [
+/// Units of the recorded quantities (format 4 on).
+pub const UNITS: [(&str, &str); 6] = [
+    ("length", "sigma (disk diameter)"),
+    (
+        "log_time",
+        "the IEEE-754 binary64 bit pattern of the simulated time t, as an unsigned integer \
+         (order-preserving for t >= 0; t = f64::from_bits(log_time))",
+    ),
+    ("mass", "m (disk mass)"),
+    (
+        "temperature",
+        "T0 scale: T = sum m v^2 / (2N), energy in the same unit",
+    ),
+    ("time", "sigma * sqrt(m / T0)"),
+    ("velocity", "sqrt(T0 / m)"),
+];
+
+/// Units of formats 2 and 3, whose log time was the simulated time in nanoseconds.
+pub const UNITS_V3: [(&str, &str); 5] = [
     ("length", "sigma (disk diameter)"),
     ("mass", "m (disk mass)"),
     (
@@ -72,9 +91,35 @@ pub const UNITS: [(&str, &str); 5] = [
     ("velocity", "sqrt(T0 / m)"),
 ];
 
-/// Simulated time to MCAP log time (nanoseconds, saturating).
+/// The units a start message of format `format` carries (none before format 2).
+pub fn units(format: u64) -> Option<BTreeMap<&'static str, &'static str>> {
+    match format {
+        0 | 1 => None,
+        2 | 3 => Some(UNITS_V3.into_iter().collect()),
+        _ => Some(UNITS.into_iter().collect()),
+    }
+}
+
+/// Simulated time to MCAP log time, format 4 on: the bit pattern of t. For t ≥ 0 the
+/// map is strictly increasing and exact over every time a run can reach (nanoseconds
+/// saturated at 2⁶⁴ ns ≈ 1.8·10¹⁰ time units), so `log_time` orders the messages and
+/// indexes them by time; `t = f64::from_bits(log_time)` gives the time back. Negative
+/// times, −0.0 and NaN (which a run never has) map to 0.
 pub fn log_time(t: f64) -> u64 {
-    (t * 1e9).round().clamp(0.0, u64::MAX as f64) as u64
+    if t > 0.0 {
+        t.to_bits()
+    } else {
+        0
+    }
+}
+
+/// The simulated time of an MCAP log time in a log of format `format` (1 to 3: ns).
+pub fn time_of_log_time(log_time: u64, format: u64) -> f64 {
+    if format >= 4 {
+        f64::from_bits(log_time)
+    } else {
+        log_time as f64 * 1e-9
+    }
 }
 
 #[cfg(test)]

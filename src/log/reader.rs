@@ -142,6 +142,15 @@ pub struct LogSummary {
 }
 
 impl LogSummary {
+    /// The format version its start message states (0 before it is read).
+    pub fn format_version(&self) -> u64 {
+        self.start
+            .as_ref()
+            .and_then(|v| v.get("format_version"))
+            .and_then(serde_json::Value::as_u64)
+            .unwrap_or(0)
+    }
+
     /// Finalized and carrying its end message: the run finished and the file is whole.
     pub fn complete(&self) -> bool {
         self.finalized && self.end.is_some() && self.damage.is_none() && !self.stopped_early
@@ -233,11 +242,6 @@ pub fn read_log_from(
                 let Some(topic) = Topic::from_name(name) else {
                     return Ok(Next::Continue);
                 };
-                let t = log_time as f64 * 1e-9;
-                summary.time_span = Some(match summary.time_span {
-                    None => (t, t),
-                    Some((a, b)) => (a.min(t), b.max(t)),
-                });
                 // A layout this version cannot read is not damage: the log is newer.
                 if let Some(m) = unknown_layout(topic, data) {
                     return Err(Error::bad_log(path, m));
@@ -264,6 +268,12 @@ pub fn read_log_from(
                     damage = Some(m);
                     return Ok(Next::Stop);
                 }
+                // After the start message: the log time's meaning depends on the format.
+                let t = time_of_log_time(log_time, summary.format_version());
+                summary.time_span = Some(match summary.time_span {
+                    None => (t, t),
+                    Some((a, b)) => (a.min(t), b.max(t)),
+                });
                 if visit(&msg)? == Flow::Stop {
                     summary.stopped_early = true;
                     return Ok(Next::Stop);
@@ -369,7 +379,8 @@ fn inconsistency(
 /// Updates the summary's counts from one message; `Err` says what in the log's own
 /// bookkeeping the message contradicts.
 fn account(summary: &mut LogSummary, msg: &LogMessage) -> std::result::Result<(), String> {
-    let at = |t: u64| format!("t = {}", t as f64 * 1e-9);
+    let format = summary.format_version();
+    let at = |t: u64| format!("t = {}", time_of_log_time(t, format));
     if summary.end.is_some() {
         return Err(format!(
             "a {} message after the /run end message ({})",

@@ -202,6 +202,46 @@ impl Snapshot {
         }
     }
 
+    /// The state digest a resumed log's start message carries (`resumed_from.state_digest`,
+    /// format 4): 64-bit FNV-1a over the bytes, little-endian, of `index` (u64), `time`
+    /// (f64), `collisions` (u64) and N (u64), then the columns x, y, vx, vy, x_ref,
+    /// y_ref, t_ref (N f64 each, in id order) and n_coll (N u32):
+    ///
+    /// h₀ = 0xcbf29ce484222325, hₖ₊₁ = (hₖ ⊕ byteₖ) · 0x100000001b3 mod 2⁶⁴.
+    ///
+    /// Not a defence against a forger, a check that the state a resumed log starts from is
+    /// the one it took over: one changed bit of any value changes it.
+    pub fn state_digest(&self) -> u64 {
+        const PRIME: u64 = 0x0100_0000_01b3;
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        let mut eat = |bytes: &[u8]| {
+            for &b in bytes {
+                h = (h ^ u64::from(b)).wrapping_mul(PRIME);
+            }
+        };
+        eat(&self.index.to_le_bytes());
+        eat(&self.time.to_le_bytes());
+        eat(&self.collisions.to_le_bytes());
+        eat(&(self.len() as u64).to_le_bytes());
+        for column in [
+            &self.x,
+            &self.y,
+            &self.vx,
+            &self.vy,
+            &self.x_ref,
+            &self.y_ref,
+            &self.t_ref,
+        ] {
+            for v in column.iter() {
+                eat(&v.to_le_bytes());
+            }
+        }
+        for c in &self.n_coll {
+            eat(&c.to_le_bytes());
+        }
+        h
+    }
+
     /// Number of disks.
     pub fn len(&self) -> usize {
         self.vx.len()

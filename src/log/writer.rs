@@ -67,6 +67,10 @@ pub struct Recorder {
     thread: Option<JoinHandle<Result<()>>>,
     batch: CollisionBatch,
     collisions: u64,
+    /// Samples taken after the open batch's last record: sent after that batch unless
+    /// another record comes first (a batch's log_time is its last record's, so a sample
+    /// sent before a batch must be earlier than the batch's last record).
+    held: Vec<EnergySample>,
 }
 
 impl Recorder {
@@ -100,6 +104,7 @@ impl Recorder {
             free_pieces,
             thread: Some(thread),
             batch: CollisionBatch::with_capacity(BATCH_SIZE),
+            held: Vec::new(),
             collisions: 0,
         })
     }
@@ -151,7 +156,17 @@ impl Recorder {
         self.collisions += self.batch.len() as u64;
         next.clear(self.collisions);
         let full = std::mem::replace(&mut self.batch, next);
-        self.send(Message::Collisions(full))
+        self.send(Message::Collisions(full))?;
+        self.send_held()
+    }
+
+    /// Sends the held samples, in the order they were taken.
+    #[cold]
+    fn send_held(&mut self) -> Result<()> {
+        for s in std::mem::take(&mut self.held) {
+            self.send(Message::Sample(s))?;
+        }
+        Ok(())
     }
 }
 
@@ -181,6 +196,9 @@ impl Observer for Recorder {
 
     #[inline]
     fn collision(&mut self, e: &CollisionEvent) -> Result<()> {
+        if !self.held.is_empty() {
+            self.send_held()?;
+        }
         self.batch.push(CollisionRecord {
             t: e.t,
             i: e.i,
@@ -195,7 +213,12 @@ impl Observer for Recorder {
     }
 
     fn sample(&mut self, s: &EnergySample) -> Result<()> {
-        self.send(Message::Sample(s.clone()))
+        if self.batch.is_empty() {
+            self.send(Message::Sample(s.clone()))
+        } else {
+            self.held.push(s.clone());
+            Ok(())
+        }
     }
 
     fn snapshot(&mut self, index: u64, state: &StateView) -> Result<()> {
@@ -423,9 +446,11 @@ impl LogWriter {
     fn write_batch(&mut self, batch: &CollisionBatch) -> Result<()> {
         let mut buf = std::mem::take(&mut self.buf);
         batch.encode(&mut buf);
+        // log_time the last record's, publish_time the first's: no message after the
+        // batch is earlier than its log_time (a sample inside its span comes before it).
         let first = log_time(batch.t[0]);
         let last = log_time(*batch.t.last().unwrap());
-        let written = self.write(self.channels.collisions, first, last, &buf);
+        let written = self.write(self.channels.collisions, last, first, &buf);
         self.buf = buf;
         written
     }

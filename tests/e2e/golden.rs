@@ -39,10 +39,16 @@ fn a_fresh_recording_equals_the_golden_log() {
 fn a_format_2_log_reads_as_the_same_recording() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests");
     let options = DiffOptions {
-        ignore: ["start.version", "start.format_version"]
-            .into_iter()
-            .map(String::from)
-            .collect(),
+        ignore: [
+            "start.version",
+            "start.format_version",
+            "start.units",
+            "log_time",
+            "publish_time",
+        ]
+        .into_iter()
+        .map(String::from)
+        .collect(),
         ..DiffOptions::default()
     };
     let old = root.join("fixtures/format-v2.mcap");

@@ -284,3 +284,100 @@ fn a_snapshot_in_pieces_reads_whole_and_a_missing_piece_is_named() {
     let verified = granlog::analysis::verify::verify_log(&recovered, |_| {}).unwrap();
     assert!(verified.mismatch.is_none(), "{verified:?}");
 }
+
+/// Every message's log time in file order, with its topic and, for JSON messages, the
+/// time the message states.
+fn message_times(path: &std::path::Path) -> Vec<(granlog::log::Topic, u64, Option<f64>)> {
+    let mut out = Vec::new();
+    granlog::log::read_log(path, |m| {
+        let t = match m.topic {
+            granlog::log::Topic::Energy | granlog::log::Topic::Run => {
+                serde_json::from_slice::<serde_json::Value>(m.data)
+                    .ok()
+                    .and_then(|v| v.get("t").and_then(serde_json::Value::as_f64))
+            }
+            _ => None,
+        };
+        out.push((m.topic, m.log_time, t));
+        Ok(granlog::log::Flow::Continue)
+    })
+    .unwrap();
+    out
+}
+
+/// Format 4: log_time never decreases in file order over all channels (a batch carries
+/// its last record's time), is the bit pattern of the simulated time (what a JSON
+/// message says is its log time read as a double), and stays distinct far past the
+/// 1.8e10 time units where nanoseconds saturated: a constant-eps gas cooled for long.
+#[test]
+fn log_time_never_goes_back_and_is_the_time_itself() {
+    let dir = crate::common::temp_dir("log-time-order");
+    let g = |args: &[&str]| {
+        let o = crate::common::granlog(args, &dir);
+        assert_eq!(o.status.code(), Some(0), "{}", crate::common::stderr(&o));
+    };
+    g(&[
+        "run",
+        "--n",
+        "2000",
+        "--until-cpp",
+        "40",
+        "--snapshot-every-cpp",
+        "10",
+        "--out",
+        "a.mcap",
+        "-q",
+    ]);
+    g(&[
+        "run",
+        "--resume",
+        "a.mcap",
+        "--until-cpp",
+        "60",
+        "--out",
+        "b.mcap",
+        "-q",
+    ]);
+    let bytes = std::fs::read(dir.join("a.mcap")).unwrap();
+    std::fs::write(dir.join("cut.mcap"), &bytes[..bytes.len() * 2 / 3]).unwrap();
+    g(&["recover", "cut.mcap", "rec.mcap"]);
+    g(&[
+        "run",
+        "--n",
+        "200",
+        "--law",
+        "constant",
+        "--eps",
+        "0.6",
+        "--until-time",
+        "1e14",
+        "--until-cpp",
+        "100000",
+        "--out",
+        "cold.mcap",
+        "-q",
+    ]);
+    for log in ["a.mcap", "b.mcap", "rec.mcap", "cold.mcap"] {
+        let times = message_times(&dir.join(log));
+        for w in times.windows(2) {
+            assert!(w[1].1 >= w[0].1, "{log}: {:?} after {:?}", w[1], w[0]);
+        }
+        for (topic, log_time, t) in &times {
+            if let Some(t) = t {
+                assert_eq!(f64::from_bits(*log_time), *t, "{log}: {topic:?}");
+            }
+        }
+        let energy: Vec<u64> = times
+            .iter()
+            .filter(|m| m.0 == granlog::log::Topic::Energy)
+            .map(|m| m.1)
+            .collect();
+        assert!(
+            energy.windows(2).all(|w| w[1] > w[0]),
+            "{log}: two samples at one log time"
+        );
+    }
+    let cold = message_times(&dir.join("cold.mcap"));
+    let last = cold.iter().filter_map(|m| m.2).fold(0.0, f64::max);
+    assert!(last > 1e11, "the cold run reaches t = {last}");
+}

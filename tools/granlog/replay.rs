@@ -137,12 +137,22 @@ fn verify(args: &ReplayArgs) -> Result<Outcome> {
                 .as_ref()
                 .and_then(|s| s.pointer("/derived/resumed_from"));
             if let Some(from) = resumed {
-                crate::outln!(
-                    "note: a resumed log; its first state, snapshot {} of {}, is taken as the log \
-                     it continues gave it (format 3 records nothing to check it against)",
+                let (snapshot, log) = (
                     from.get("snapshot").map_or("?".into(), |v| v.to_string()),
-                    from.get("log").and_then(|v| v.as_str()).unwrap_or("?")
+                    from.get("log").and_then(|v| v.as_str()).unwrap_or("?"),
                 );
+                if v.summary.format_version() >= 4 {
+                    crate::outln!(
+                        "  a resumed log: its first state is snapshot {snapshot} of {log}, as the \
+                         digest in its start message says"
+                    );
+                } else {
+                    crate::outln!(
+                        "note: a resumed log; its first state, snapshot {snapshot} of {log}, is \
+                         taken as the log it continues gave it (format 3 records nothing to \
+                         check it against)"
+                    );
+                }
             }
             if !v.summary.complete() {
                 crate::outln!(

@@ -378,6 +378,8 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
                 snapshot: snap.index,
                 time: snap.time,
                 collisions: snap.collisions,
+                dissipated: Some(dissipated),
+                state_digest: Some(format!("{:016x}", snap.state_digest())),
             };
             Simulation::resume(&config, from, snap.disks(), dissipated)?
         }

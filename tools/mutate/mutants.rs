@@ -1697,6 +1697,8 @@ pub fn make_original(dir: &Path, spec: &Spec) -> Result<std::path::PathBuf, Stri
                 snapshot: snap.index,
                 time: snap.time,
                 collisions: snap.collisions,
+                dissipated: Some(dissipated),
+                state_digest: Some(format!("{:016x}", snap.state_digest())),
             };
             let sim = granlog::run::Simulation::resume(&config, from, snap.disks(), dissipated)
                 .map_err(err)?;
