@@ -264,6 +264,20 @@ pub fn read_log_from(
                     publish_time,
                     data,
                 };
+                // Another run's start message: the file is a merge of logs, not one run.
+                if topic == Topic::Run && summary.start.is_some() {
+                    if let Ok(v) = msg.run() {
+                        let start = v.get("type").and_then(|t| t.as_str()) == Some("start");
+                        if start && Some(&v) != summary.start.as_ref() {
+                            return Err(Error::bad_log(path, format!(
+                                "it holds more than one run (a second /run start message, seed \
+                                 {}; an `mcap merge` of two logs?): granlog reads one run per \
+                                 file, keep each run's log apart",
+                                v.pointer("/config/seed").map_or("?".into(), |s| s.to_string())
+                            )));
+                        }
+                    }
+                }
                 if let Err(m) = account(&mut summary, &msg) {
                     damage = Some(m);
                     return Ok(Next::Stop);

@@ -1,5 +1,7 @@
 //! The log: determinism, exact read-back, damaged files.
 
+use std::collections::BTreeMap;
+
 use crate::common::{copy_log, record, small, temp_dir};
 use granlog::log::{read_log, CollisionRecord, Flow, Topic};
 use granlog::physics::restitution::Law;
@@ -380,4 +382,134 @@ fn log_time_never_goes_back_and_is_the_time_itself() {
     let cold = message_times(&dir.join("cold.mcap"));
     let last = cold.iter().filter_map(|m| m.2).fold(0.0, f64::max);
     assert!(last > 1e11, "the cold run reaches t = {last}");
+}
+
+/// A column or header field as the schema states it.
+struct Field {
+    name: String,
+    size: usize,
+    shuffle: bool,
+    delta: bool,
+}
+
+fn fields(schema: &serde_json::Value, key: &str) -> Vec<Field> {
+    schema[key]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| {
+            let dtype = f["dtype"].as_str().unwrap();
+            assert!(dtype.starts_with('<'), "{dtype}: little-endian");
+            Field {
+                name: f["name"].as_str().unwrap().to_string(),
+                size: dtype[2..].parse().unwrap(),
+                shuffle: f["shuffle"].as_bool().unwrap_or(false),
+                delta: f["delta"].as_str() == Some("bits"),
+            }
+        })
+        .collect()
+}
+
+/// Decodes a `granlog.columns` message from its schema alone, as a generic decoder would:
+/// the header fields in order, then `count` values of each column (unshuffled, and the
+/// running sum of the bit-pattern differences where the schema says `delta: bits`). Each
+/// value as its raw little-endian bits, by field name; the message must end exactly there.
+fn decode_by_schema(schema: &serde_json::Value, data: &[u8]) -> BTreeMap<String, Vec<u64>> {
+    let mut out = BTreeMap::new();
+    let mut at = 0;
+    let read = |bytes: &[u8]| {
+        let mut b = [0u8; 8];
+        b[..bytes.len()].copy_from_slice(bytes);
+        u64::from_le_bytes(b)
+    };
+    for f in fields(schema, "header") {
+        out.insert(f.name, vec![read(&data[at..at + f.size])]);
+        at += f.size;
+    }
+    let count = out["count"][0] as usize;
+    for f in fields(schema, "columns") {
+        let bytes = &data[at..at + count * f.size];
+        at += count * f.size;
+        let mut values: Vec<u64> = (0..count)
+            .map(|k| {
+                let mut v = vec![0u8; f.size];
+                for (b, byte) in v.iter_mut().enumerate() {
+                    *byte = if f.shuffle { bytes[b * count + k] } else { bytes[k * f.size + b] };
+                }
+                read(&v)
+            })
+            .collect();
+        if f.delta {
+            let mut sum = 0u64;
+            for v in &mut values {
+                sum = sum.wrapping_add(*v);
+                *v = sum;
+            }
+        }
+        out.insert(f.name, values);
+    }
+    assert_eq!(at, data.len(), "the schema accounts for every byte");
+    out
+}
+
+/// The embedded schemas of the binary channels describe their layouts completely: a
+/// decoder that knows only the schema (names, dtypes, shuffle, delta) reads every batch
+/// and every joined snapshot of a fresh log of every law to the same values, bit for
+/// bit, as granlog's own decoder.
+#[test]
+fn the_binary_schemas_decode_what_the_encoder_writes() {
+    let collision: serde_json::Value =
+        serde_json::from_str(granlog::log::format::COLLISION_SCHEMA.1).unwrap();
+    let snapshot: serde_json::Value =
+        serde_json::from_str(granlog::log::format::SNAPSHOT_SCHEMA.1).unwrap();
+    let dir = crate::common::temp_dir("schema-decode");
+    let laws = [
+        Law::PAPER,
+        Law::Elastic,
+        Law::Constant { eps: 0.8, tc: Some(1e-3) },
+        Law::Viscoelastic { beta: 1e-4 },
+    ];
+    for (k, law) in laws.into_iter().enumerate() {
+        let path = dir.join(format!("l{k}.mcap"));
+        let mut config = crate::common::small(2500, 0.1, law, 12.0, k as u64);
+        config.record.snapshot_every_cpp = Some(5.0);
+        crate::common::record(&path, &config);
+        let (mut batches, mut snapshots) = (0, 0);
+        granlog::log::read_log(&path, |m| {
+            match m.topic {
+                granlog::log::Topic::Collisions => {
+                    let ours = granlog::log::CollisionBatch::decode(m.data).unwrap();
+                    let theirs = decode_by_schema(&collision, m.data);
+                    assert_eq!(theirs["first_index"], [ours.first_index]);
+                    assert_eq!(theirs["t"], ours.t.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+                    assert_eq!(theirs["i"], ours.i.iter().map(|&v| v as u64).collect::<Vec<_>>());
+                    assert_eq!(theirs["j"], ours.j.iter().map(|&v| v as u64).collect::<Vec<_>>());
+                    assert_eq!(theirs["g"], ours.g.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+                    assert_eq!(theirs["eps"], ours.eps.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+                    batches += 1;
+                }
+                granlog::log::Topic::Snapshots => {
+                    let ours = m.snapshot().unwrap();
+                    let theirs = decode_by_schema(&snapshot, m.data);
+                    assert_eq!(theirs["index"], [ours.index]);
+                    assert_eq!(theirs["time"], [ours.time.to_bits()]);
+                    assert_eq!(theirs["collisions"], [ours.collisions]);
+                    let bits = |c: &[f64]| c.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                    for (name, column) in [
+                        ("x", &ours.x), ("y", &ours.y), ("vx", &ours.vx), ("vy", &ours.vy),
+                        ("x_ref", &ours.x_ref), ("y_ref", &ours.y_ref), ("t_ref", &ours.t_ref),
+                    ] {
+                        assert_eq!(theirs[name], bits(column), "{name}");
+                    }
+                    let n: Vec<u64> = ours.n_coll.iter().map(|&v| v as u64).collect();
+                    assert_eq!(theirs["n_coll"], n);
+                    snapshots += 1;
+                }
+                _ => {}
+            }
+            Ok(granlog::log::Flow::Continue)
+        })
+        .unwrap();
+        assert!(batches >= 3 && snapshots >= 3, "{batches} batches, {snapshots} snapshots");
+    }
 }
