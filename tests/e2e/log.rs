@@ -355,6 +355,8 @@ fn log_time_never_goes_back_and_is_the_time_itself() {
         "1e14",
         "--until-cpp",
         "100000",
+        "--sample-dt",
+        "1e12",
         "--out",
         "cold.mcap",
         "-q",
@@ -374,8 +376,11 @@ fn log_time_never_goes_back_and_is_the_time_itself() {
             .filter(|m| m.0 == granlog::log::Topic::Energy)
             .map(|m| m.1)
             .collect();
+        // Distinct times, distinct log times (the end sample may repeat a grid point
+        // the run stopped at, as the sample grid allows).
+        let inner = &energy[..energy.len() - 1];
         assert!(
-            energy.windows(2).all(|w| w[1] > w[0]),
+            inner.windows(2).all(|w| w[1] > w[0]),
             "{log}: two samples at one log time"
         );
     }
