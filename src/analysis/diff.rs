@@ -233,6 +233,7 @@ fn topic_key(t: Topic) -> u8 {
         Topic::Collisions => 1,
         Topic::Energy => 2,
         Topic::Snapshots => 3,
+        Topic::Log => 4,
     }
 }
 
@@ -438,6 +439,26 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                     if let Some(what) = sample_difference(&sa, &sb, options) {
                         report.differing_samples.0 += 1;
                         report.differing_samples.1.get_or_insert(what);
+                    }
+                }
+            }
+            Topic::Log => {
+                // What the runs said, text and time (a note is no part of the physics,
+                // but two event-identical runs say the same).
+                let vb: Value =
+                    serde_json::from_slice(msg.data).map_err(|e| bad_b(e.to_string()))?;
+                if let Some(ma) = pending.next(&rx, Topic::Log) {
+                    let va: Value =
+                        serde_json::from_slice(&ma.data).map_err(|e| bad_a(e.to_string()))?;
+                    for key in ["t", "level", "message"] {
+                        let key_path = format!("log.{key}");
+                        if va.get(key) != vb.get(key) && !options.ignore.contains(&key_path) {
+                            report.metadata.push((
+                                key_path,
+                                va.get(key).map_or("-".into(), |v| v.to_string()),
+                                vb.get(key).map_or("-".into(), |v| v.to_string()),
+                            ));
+                        }
                     }
                 }
             }

@@ -139,6 +139,7 @@ pub fn recover(input: &Path, output: &Path, force: bool) -> Result<Recovery> {
         copy.metadata(summary.metadata.clone())?;
     }
     let (mut samples, mut snapshots, mut last_time) = (0u64, 0u64, f64::NEG_INFINITY);
+    let kept_until = verification.replay_end.map_or(0.0, |r| r.0);
     let (mut seen_samples, mut seen_snapshots) = (0u64, 0u64);
     let bad = |m: String| Error::bad_log(input, m);
     read_log(input, |m: &LogMessage| {
@@ -170,6 +171,15 @@ pub fn recover(input: &Path, output: &Path, force: bool) -> Result<Recovery> {
                     last_time = last_time.max(s.t);
                     copy.message(m)?;
                     samples += 1;
+                }
+            }
+            // What the run said up to the last record kept (and at its start).
+            Topic::Log => {
+                let v: serde_json::Value =
+                    serde_json::from_slice(m.data).map_err(|e| bad(e.to_string()))?;
+                let t = v.get("t").and_then(serde_json::Value::as_f64);
+                if t.is_some_and(|t| t <= kept_until) {
+                    copy.message(m)?;
                 }
             }
             Topic::Snapshots => {

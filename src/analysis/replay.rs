@@ -269,7 +269,7 @@ pub fn state_at(path: &Path, t: f64) -> Result<(Config, Snapshot)> {
                     }
                 }
             }
-            Topic::Energy => {}
+            Topic::Energy | Topic::Log => {}
         }
         Ok(Flow::Continue)
     })?;
@@ -373,6 +373,7 @@ pub fn resume_point(path: &Path) -> Result<(Config, Snapshot, f64)> {
                     }
                 }
             }
+            Topic::Log => {}
             Topic::Energy => {
                 if first_sample.is_none() {
                     first_sample = Some(msg.energy().map_err(bad)?);

@@ -191,6 +191,8 @@ impl<'a> Verifier<'a> {
                 let s = msg.energy().map_err(bad)?;
                 self.queue(Due::Sample(s))
             }
+            // What the run said: no part of the state (the reader checked its form).
+            Topic::Log => Ok(()),
             Topic::Snapshots => {
                 let snap = msg.snapshot().map_err(bad)?;
                 if self.replayer.is_none() {

@@ -33,6 +33,8 @@ pub const TOPIC_COLLISIONS: &str = "/collisions";
 pub const TOPIC_ENERGY: &str = "/energy";
 /// Topic of the snapshots.
 pub const TOPIC_SNAPSHOTS: &str = "/snapshots";
+/// Topic of what the run said (its warnings), format 4 on.
+pub const TOPIC_LOG: &str = "/log";
 /// Name of the MCAP Metadata record.
 pub const METADATA_NAME: &str = "granlog";
 
@@ -43,6 +45,11 @@ pub const COLUMNS_ENCODING: &str = "granlog.columns";
 pub const RUN_SCHEMA: (&str, &str) = (
     "granlog.Run.v2",
     include_str!("../../schemas/granlog.Run.v2.schema.json"),
+);
+/// Schema name and text of `/log` (Foxglove's name, so that its Log panel shows them).
+pub const LOG_SCHEMA: (&str, &str) = (
+    "foxglove.Log",
+    include_str!("../../schemas/granlog.Log.v1.schema.json"),
 );
 /// Schema name and text of `/energy`.
 pub const ENERGY_SCHEMA: (&str, &str) = (
@@ -128,7 +135,13 @@ mod tests {
 
     #[test]
     fn embedded_schemas_are_json() {
-        for (_, text) in [RUN_SCHEMA, ENERGY_SCHEMA, COLLISION_SCHEMA, SNAPSHOT_SCHEMA] {
+        for (_, text) in [
+            RUN_SCHEMA,
+            ENERGY_SCHEMA,
+            COLLISION_SCHEMA,
+            SNAPSHOT_SCHEMA,
+            LOG_SCHEMA,
+        ] {
             serde_json::from_str::<serde_json::Value>(text).unwrap();
         }
     }

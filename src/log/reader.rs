@@ -39,6 +39,8 @@ pub enum Topic {
     Energy,
     /// `/snapshots`
     Snapshots,
+    /// `/log` (format 4 on)
+    Log,
 }
 
 impl Topic {
@@ -49,6 +51,7 @@ impl Topic {
             Topic::Collisions => TOPIC_COLLISIONS,
             Topic::Energy => TOPIC_ENERGY,
             Topic::Snapshots => TOPIC_SNAPSHOTS,
+            Topic::Log => TOPIC_LOG,
         }
     }
 
@@ -58,6 +61,7 @@ impl Topic {
             TOPIC_COLLISIONS => Some(Topic::Collisions),
             TOPIC_ENERGY => Some(Topic::Energy),
             TOPIC_SNAPSHOTS => Some(Topic::Snapshots),
+            TOPIC_LOG => Some(Topic::Log),
             _ => None,
         }
     }
@@ -135,7 +139,9 @@ pub struct LogSummary {
     pub snapshots: u64,
     /// Energy samples.
     pub samples: u64,
-    /// Simulated time span of all granlog messages, from log times (s·1e-9 → sim units).
+    /// What the run said on `/log` (format 4 on): time, level and message, in order.
+    pub notes: Vec<(f64, u8, String)>,
+    /// Simulated time span of all granlog messages, from their log times.
     pub time_span: Option<(f64, f64)>,
     /// The visitor stopped the pass before the end of the file.
     pub stopped_early: bool,
@@ -269,12 +275,15 @@ pub fn read_log_from(
                     if let Ok(v) = msg.run() {
                         let start = v.get("type").and_then(|t| t.as_str()) == Some("start");
                         if start && Some(&v) != summary.start.as_ref() {
-                            return Err(Error::bad_log(path, format!(
+                            return Err(Error::bad_log(
+                                path,
+                                format!(
                                 "it holds more than one run (a second /run start message, seed \
                                  {}; an `mcap merge` of two logs?): granlog reads one run per \
                                  file, keep each run's log apart",
                                 v.pointer("/config/seed").map_or("?".into(), |s| s.to_string())
-                            )));
+                            ),
+                            ));
                         }
                     }
                 }
@@ -429,6 +438,20 @@ fn account(summary: &mut LogSummary, msg: &LogMessage) -> std::result::Result<()
         }
         Topic::Snapshots => summary.snapshots += 1,
         Topic::Energy => summary.samples += 1,
+        Topic::Log => {
+            let v: serde_json::Value =
+                serde_json::from_slice(msg.data).map_err(|e| format!("bad /log message: {e}"))?;
+            let (Some(t), Some(level), Some(text)) = (
+                v.get("t").and_then(serde_json::Value::as_f64),
+                v.get("level").and_then(serde_json::Value::as_u64),
+                v.get("message").and_then(serde_json::Value::as_str),
+            ) else {
+                return Err("bad /log message: t, level or message missing".into());
+            };
+            summary
+                .notes
+                .push((t, level.min(5) as u8, text.to_string()));
+        }
         Topic::Run => {
             let value = msg.run()?;
             match value.get("type").and_then(|t| t.as_str()) {

@@ -52,6 +52,8 @@ enum Message {
     Sample(EnergySample),
     /// A piece of a snapshot, encoded, the snapshot's time, and whether it is the last.
     Snapshot(Vec<u8>, f64, bool),
+    /// A note for `/log`: its time, Foxglove level, text.
+    Log(f64, u8, String),
     Finish(Box<RunEnd>),
 }
 
@@ -70,8 +72,14 @@ pub struct Recorder {
     /// Samples taken after the open batch's last record: sent after that batch unless
     /// another record comes first (a batch's log_time is its last record's, so a sample
     /// sent before a batch must be earlier than the batch's last record).
-    held: Vec<EnergySample>,
+    held: Vec<Message>,
+    /// Warnings said before the run started (about its config), written after the
+    /// start message.
+    before_start: Vec<String>,
 }
+
+/// Foxglove's log level of a warning.
+const WARNING: u8 = 3;
 
 impl Recorder {
     /// Creates the file and starts its writer thread. Without `force` an existing file is
@@ -83,6 +91,13 @@ impl Recorder {
 
     /// Records into `output` (made with [`Output::create`] beforehand, so that an
     /// unwritable output is refused before a long set-up); starts the writer thread.
+    /// Warnings said about the config before the run (`Config::warnings`): recorded in
+    /// `/log` right after the start message, at the start time.
+    pub fn with_warnings(mut self, warnings: Vec<String>) -> Self {
+        self.before_start = warnings;
+        self
+    }
+
     pub fn new(output: Output) -> Result<Self> {
         let path = output.writing_to().to_path_buf();
         let path = path.as_path();
@@ -105,6 +120,7 @@ impl Recorder {
             thread: Some(thread),
             batch: CollisionBatch::with_capacity(BATCH_SIZE),
             held: Vec::new(),
+            before_start: Vec::new(),
             collisions: 0,
         })
     }
@@ -160,11 +176,11 @@ impl Recorder {
         self.send_held()
     }
 
-    /// Sends the held samples, in the order they were taken.
+    /// Sends the held samples and notes, in the order they were taken.
     #[cold]
     fn send_held(&mut self) -> Result<()> {
-        for s in std::mem::take(&mut self.held) {
-            self.send(Message::Sample(s))?;
+        for m in std::mem::take(&mut self.held) {
+            self.send(m)?;
         }
         Ok(())
     }
@@ -191,7 +207,22 @@ impl Observer for Recorder {
             config: Box::new(config.clone()),
             derived: Box::new(derived.clone()),
             t: state.now,
-        })
+        })?;
+        for w in std::mem::take(&mut self.before_start) {
+            self.send(Message::Log(state.now, WARNING, w))?;
+        }
+        Ok(())
+    }
+
+    /// Records a warning in `/log`, at the time it was said; held like a sample (the
+    /// open batch may end before it). A failure to send shows at the next event.
+    fn warning(&mut self, t: f64, message: &str) {
+        let m = Message::Log(t, WARNING, message.to_string());
+        if self.batch.is_empty() {
+            let _ = self.send(m);
+        } else {
+            self.held.push(m);
+        }
     }
 
     #[inline]
@@ -216,7 +247,7 @@ impl Observer for Recorder {
         if self.batch.is_empty() {
             self.send(Message::Sample(s.clone()))
         } else {
-            self.held.push(s.clone());
+            self.held.push(Message::Sample(s.clone()));
             Ok(())
         }
     }
@@ -273,6 +304,7 @@ impl LogCopy {
             Topic::Collisions => self.w.channels.collisions,
             Topic::Energy => self.w.channels.energy,
             Topic::Snapshots => self.w.channels.snapshots,
+            Topic::Log => self.w.channels.log,
         };
         self.w.write(channel, m.log_time, m.publish_time, m.data)?;
         self.w.after(m.topic)
@@ -324,6 +356,7 @@ struct Channels {
     collisions: u16,
     energy: u16,
     snapshots: u16,
+    log: u16,
 }
 
 impl LogWriter {
@@ -367,6 +400,7 @@ impl LogWriter {
                     TOPIC_SNAPSHOTS,
                     COLUMNS_ENCODING,
                 )?,
+                log: channel(LOG_SCHEMA, "jsonschema", TOPIC_LOG, "json")?,
             })
         })()
         .map_err(mcap_err)?;
@@ -403,6 +437,16 @@ impl LogWriter {
                 Message::Sample(s) => {
                     self.write_json(self.channels.energy, s.t, &s)?;
                     self.after(Topic::Energy)?;
+                }
+                Message::Log(t, level, message) => {
+                    let ns = (t * 1e9).round().clamp(0.0, u64::MAX as f64) as u64;
+                    let note = serde_json::json!({
+                        "timestamp": {"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000},
+                        "level": level, "message": message, "name": "granlog run",
+                        "file": "", "line": 0, "t": t,
+                    });
+                    self.write_json(self.channels.log, t, &note)?;
+                    self.after(Topic::Log)?;
                 }
                 Message::Snapshot(bytes, time, last) => {
                     let t = log_time(time);
@@ -465,7 +509,7 @@ impl LogWriter {
                 self.batches_in_chunk += 1;
                 self.batches_in_chunk >= CHUNK_BATCHES
             }
-            Topic::Energy => {
+            Topic::Energy | Topic::Log => {
                 self.others_in_chunk += 1;
                 self.others_in_chunk >= CHUNK_OTHERS
             }

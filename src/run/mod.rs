@@ -296,7 +296,7 @@ fn run_engine<O: Observer>(
                         next_sampling_check =
                             match sampling_warning(config, samples, collisions, engine.now()) {
                                 Some(message) => {
-                                    observer.warning(&message);
+                                    observer.warning(engine.now(), &message);
                                     u64::MAX
                                 }
                                 None => samples.saturating_mul(10),

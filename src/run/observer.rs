@@ -126,7 +126,7 @@ pub trait Observer {
     }
     /// Something the person running the simulation should know (one line, without a
     /// trailing newline); it changes nothing in the run or its log.
-    fn warning(&mut self, _message: &str) {}
+    fn warning(&mut self, _t: f64, _message: &str) {}
 }
 
 /// No observer.
@@ -155,9 +155,9 @@ impl<A: Observer, B: Observer> Observer for (A, B) {
         self.0.finish(e)?;
         self.1.finish(e)
     }
-    fn warning(&mut self, message: &str) {
-        self.0.warning(message);
-        self.1.warning(message);
+    fn warning(&mut self, t: f64, message: &str) {
+        self.0.warning(t, message);
+        self.1.warning(t, message);
     }
 }
 
@@ -178,7 +178,7 @@ impl<T: Observer + ?Sized> Observer for &mut T {
     fn finish(&mut self, e: &RunEnd) -> Result<()> {
         (**self).finish(e)
     }
-    fn warning(&mut self, message: &str) {
-        (**self).warning(message)
+    fn warning(&mut self, t: f64, message: &str) {
+        (**self).warning(t, message)
     }
 }

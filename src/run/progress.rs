@@ -140,7 +140,7 @@ impl Observer for Progress {
         Ok(())
     }
 
-    fn warning(&mut self, message: &str) {
+    fn warning(&mut self, _t: f64, message: &str) {
         if self.warnings {
             // On a line of its own, even in the middle of the progress line.
             let _ = writeln!(

@@ -40,7 +40,7 @@ fn read_back_gives_exactly_what_the_engine_produced() {
             }
             Topic::Energy => samples.push(msg.energy().unwrap()),
             Topic::Snapshots => snapshots.push(msg.snapshot().unwrap()),
-            Topic::Run => {}
+            Topic::Run | Topic::Log => {}
         }
         Ok(Flow::Continue)
     })
@@ -439,7 +439,11 @@ fn decode_by_schema(schema: &serde_json::Value, data: &[u8]) -> BTreeMap<String,
             .map(|k| {
                 let mut v = vec![0u8; f.size];
                 for (b, byte) in v.iter_mut().enumerate() {
-                    *byte = if f.shuffle { bytes[b * count + k] } else { bytes[k * f.size + b] };
+                    *byte = if f.shuffle {
+                        bytes[b * count + k]
+                    } else {
+                        bytes[k * f.size + b]
+                    };
                 }
                 read(&v)
             })
@@ -471,7 +475,10 @@ fn the_binary_schemas_decode_what_the_encoder_writes() {
     let laws = [
         Law::PAPER,
         Law::Elastic,
-        Law::Constant { eps: 0.8, tc: Some(1e-3) },
+        Law::Constant {
+            eps: 0.8,
+            tc: Some(1e-3),
+        },
         Law::Viscoelastic { beta: 1e-4 },
     ];
     for (k, law) in laws.into_iter().enumerate() {
@@ -486,11 +493,26 @@ fn the_binary_schemas_decode_what_the_encoder_writes() {
                     let ours = granlog::log::CollisionBatch::decode(m.data).unwrap();
                     let theirs = decode_by_schema(&collision, m.data);
                     assert_eq!(theirs["first_index"], [ours.first_index]);
-                    assert_eq!(theirs["t"], ours.t.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
-                    assert_eq!(theirs["i"], ours.i.iter().map(|&v| v as u64).collect::<Vec<_>>());
-                    assert_eq!(theirs["j"], ours.j.iter().map(|&v| v as u64).collect::<Vec<_>>());
-                    assert_eq!(theirs["g"], ours.g.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
-                    assert_eq!(theirs["eps"], ours.eps.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+                    assert_eq!(
+                        theirs["t"],
+                        ours.t.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+                    );
+                    assert_eq!(
+                        theirs["i"],
+                        ours.i.iter().map(|&v| v as u64).collect::<Vec<_>>()
+                    );
+                    assert_eq!(
+                        theirs["j"],
+                        ours.j.iter().map(|&v| v as u64).collect::<Vec<_>>()
+                    );
+                    assert_eq!(
+                        theirs["g"],
+                        ours.g.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+                    );
+                    assert_eq!(
+                        theirs["eps"],
+                        ours.eps.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+                    );
                     batches += 1;
                 }
                 granlog::log::Topic::Snapshots => {
@@ -501,8 +523,13 @@ fn the_binary_schemas_decode_what_the_encoder_writes() {
                     assert_eq!(theirs["collisions"], [ours.collisions]);
                     let bits = |c: &[f64]| c.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
                     for (name, column) in [
-                        ("x", &ours.x), ("y", &ours.y), ("vx", &ours.vx), ("vy", &ours.vy),
-                        ("x_ref", &ours.x_ref), ("y_ref", &ours.y_ref), ("t_ref", &ours.t_ref),
+                        ("x", &ours.x),
+                        ("y", &ours.y),
+                        ("vx", &ours.vx),
+                        ("vy", &ours.vy),
+                        ("x_ref", &ours.x_ref),
+                        ("y_ref", &ours.y_ref),
+                        ("t_ref", &ours.t_ref),
                     ] {
                         assert_eq!(theirs[name], bits(column), "{name}");
                     }
@@ -515,6 +542,62 @@ fn the_binary_schemas_decode_what_the_encoder_writes() {
             Ok(granlog::log::Flow::Continue)
         })
         .unwrap();
-        assert!(batches >= 3 && snapshots >= 3, "{batches} batches, {snapshots} snapshots");
+        assert!(
+            batches >= 3 && snapshots >= 3,
+            "{batches} batches, {snapshots} snapshots"
+        );
     }
+}
+
+/// What `run` warns about is in the log (`/log`, foxglove.Log with the exact time),
+/// shown by `info`, kept by `recover`, and compared by `diff`.
+#[test]
+fn warnings_are_recorded_in_the_log() {
+    let dir = crate::common::temp_dir("log-notes");
+    let g = |args: &[&str]| {
+        let o = crate::common::granlog(args, &dir);
+        assert_eq!(o.status.code(), Some(0), "{}", crate::common::stderr(&o));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    // Haff's law puts 5000 collisions per particle at eps = 0.5 beyond any time.
+    g(&[
+        "run",
+        "--n",
+        "300",
+        "--law",
+        "constant",
+        "--eps",
+        "0.5",
+        "--until-cpp",
+        "5000",
+        "--t-floor",
+        "1e-6",
+        "--out",
+        "w.mcap",
+        "-q",
+    ]);
+    let summary = read_log(&dir.join("w.mcap"), |_| Ok(Flow::Continue)).unwrap();
+    assert_eq!(summary.notes.len(), 1, "{:?}", summary.notes);
+    let (t, level, text) = &summary.notes[0];
+    assert_eq!((*t, *level), (0.0, 3));
+    assert!(text.contains("Haff's law"), "{text}");
+    assert!(g(&["info", "w.mcap"]).contains("warning      at t = 0: by Haff's law"));
+    let bytes = std::fs::read(dir.join("w.mcap")).unwrap();
+    std::fs::write(dir.join("cut.mcap"), &bytes[..bytes.len() / 2]).unwrap();
+    g(&["recover", "cut.mcap", "rec.mcap"]);
+    let rec = read_log(&dir.join("rec.mcap"), |_| Ok(Flow::Continue)).unwrap();
+    assert_eq!(rec.notes, summary.notes);
+    // A run without warnings has the channel and no notes.
+    g(&[
+        "run",
+        "--n",
+        "300",
+        "--until-cpp",
+        "5",
+        "--out",
+        "q.mcap",
+        "-q",
+    ]);
+    let quiet = read_log(&dir.join("q.mcap"), |_| Ok(Flow::Continue)).unwrap();
+    assert!(quiet.notes.is_empty() && quiet.complete());
 }

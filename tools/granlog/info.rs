@@ -76,6 +76,7 @@ fn to_json(s: &LogSummary) -> Value {
         "resumed_from": start.pointer("/derived/resumed_from"),
         "snapshots": s.snapshots,
         "samples": s.samples,
+        "notes": s.notes.iter().map(|(t, level, message)| json!({"t": t, "level": level, "message": message})).collect::<Vec<_>>(),
         "time_span": s.time_span,
         "collision_span": s.collision_span,
         "end": s.end,
@@ -197,6 +198,14 @@ fn render_info(s: &LogSummary) -> String {
             "end",
             format!("t = {}, T = {:.6e}, {events}", end.t, end.temperature),
         );
+    }
+    for (t, level, message) in &s.notes {
+        let kind = match level {
+            0..=2 => "note",
+            3 => "warning",
+            _ => "error",
+        };
+        line(kind, format!("at t = {t}: {message}"));
     }
     out
 }

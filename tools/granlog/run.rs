@@ -394,7 +394,7 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
     let end = match output {
         None => sim.run(&mut (progress, ()), &control)?,
         Some(output) => {
-            let recorder = Recorder::new(output)?;
+            let recorder = Recorder::new(output)?.with_warnings(config.warnings());
             sim.run(&mut (recorder, progress), &control)?
         }
     };

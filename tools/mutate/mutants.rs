@@ -225,6 +225,8 @@ pub fn read_content(path: &Path) -> Result<(LogSummary, Content), String> {
             Topic::Energy => m.energy().map(|s| c.samples.push(Sample::of(&s))),
             Topic::Snapshots => m.snapshot().map(|s| c.snapshots.push(Snap::of(&s))),
             Topic::Run => m.run().map(|_| ()),
+            // Notes are no part of the content the oracle compares.
+            Topic::Log => Ok(()),
         };
         if let Err(e) = step {
             failure = Some(e);

@@ -262,6 +262,7 @@ pub fn log_stats(
                     config = Some(c);
                 }
             }
+            Topic::Log => {}
             Topic::Energy => {
                 let s = msg.energy().map_err(bad)?;
                 anchors.push_back((s.collisions, s.kinetic_energy));
