@@ -94,6 +94,44 @@ pub struct RecordConfig {
     /// Snapshot every this many collisions per particle (0, x, 2x, …); `null`: only at the
     /// start and the end.
     pub snapshot_every_cpp: Option<f64>,
+    /// What is recorded of each collision.
+    pub collisions: CollisionLevel,
+}
+
+/// What a log records of each collision (`record.collisions`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CollisionLevel {
+    /// t, i, j and g: every tool reads the collisions without a replay.
+    #[default]
+    Full,
+    /// i, j and a time correction: t, g and ε come from a replay of the log, which
+    /// `replay`, `stats`, `diff` and the Python reader do themselves.
+    Compact,
+    /// No collisions: energy samples and snapshots only.
+    Off,
+}
+
+impl CollisionLevel {
+    /// What the level records, for people.
+    pub fn describe(self) -> &'static str {
+        match self {
+            CollisionLevel::Full => "recorded in full (t, i, j, g)",
+            CollisionLevel::Compact => {
+                "recorded compact (i, j; t, g and eps rebuilt by replaying the log)"
+            }
+            CollisionLevel::Off => "not recorded (energy samples and snapshots only)",
+        }
+    }
+
+    /// The level's name, as in the config.
+    pub fn name(self) -> &'static str {
+        match self {
+            CollisionLevel::Full => "full",
+            CollisionLevel::Compact => "compact",
+            CollisionLevel::Off => "off",
+        }
+    }
 }
 
 impl Default for Config {
@@ -130,6 +168,7 @@ impl Default for RecordConfig {
             samples_per_decade: Some(20),
             log_t_min: 0.01,
             snapshot_every_cpp: Some(50.0),
+            collisions: CollisionLevel::Full,
         }
     }
 }

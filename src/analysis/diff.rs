@@ -13,6 +13,7 @@ use std::sync::mpsc::{sync_channel, Receiver};
 use serde::Serialize;
 use serde_json::Value;
 
+use crate::analysis::records::Resolver;
 use crate::error::{Error, Result};
 use crate::log::{read_log, CollisionBatch, Flow, LogSummary, Snapshot, Topic};
 use crate::run::observer::EnergySample;
@@ -266,6 +267,39 @@ struct Records {
     times: (u64, u64),
 }
 
+/// What one side needs to fill in its records' derived columns: its config, then a
+/// [`Resolver`] from its first snapshot.
+#[derive(Default)]
+struct Side {
+    config: Option<crate::config::Config>,
+    resolver: Option<Resolver>,
+}
+
+impl Side {
+    fn run(&mut self, v: &Value) {
+        if v.get("type").and_then(Value::as_str) == Some("start") {
+            self.config = v
+                .get("config")
+                .and_then(|c| serde_json::from_value(c.clone()).ok());
+        }
+    }
+
+    fn snapshot(&mut self, snap: &Snapshot) {
+        if let (None, Some(c)) = (&self.resolver, &self.config) {
+            self.resolver = Some(Resolver::new(c, snap));
+        }
+    }
+
+    fn resolve(&mut self, batch: &mut CollisionBatch) -> std::result::Result<(), String> {
+        let r = self
+            .resolver
+            .as_mut()
+            .ok_or("collision records before the /run start message or the first snapshot")?;
+        r.resolve(batch)
+            .map_err(|m| format!("the log does not replay: {m}"))
+    }
+}
+
 /// Counts a difference in the log or publish times of two matched messages.
 fn compare_times(
     report: &mut DiffReport,
@@ -308,12 +342,14 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
     let mut a_records = 0u64;
     let bad_a = |m: String| Error::bad_log(a, m);
     let mut run_keys: BTreeSet<String> = BTreeSet::new();
+    let (mut side_a, mut side_b) = (Side::default(), Side::default());
     let summary_b = read_log(b, |msg| {
         let bad_b = |m: String| Error::bad_log(b, m);
         let times_b = (msg.log_time, msg.publish_time);
         match msg.topic {
             Topic::Run => {
                 let vb = msg.run().map_err(bad_b)?;
+                side_b.run(&vb);
                 if let Some(ma) = pending.next(&rx, Topic::Run) {
                     compare_times(
                         &mut report,
@@ -324,6 +360,7 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                     );
                     let va: Value =
                         serde_json::from_slice(&ma.data).map_err(|e| bad_a(e.to_string()))?;
+                    side_a.run(&va);
                     // Keys under the message's type: start.config.seed, end.t, …
                     let kind = |v: &Value| {
                         v.get("type")
@@ -351,7 +388,8 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                 }
             }
             Topic::Collisions => {
-                let bb = msg.collisions().map_err(bad_b)?;
+                let mut bb = msg.collisions().map_err(bad_b)?;
+                side_b.resolve(&mut bb).map_err(bad_b)?;
                 for k in 0..bb.len() {
                     let rb = bb.get(k);
                     let index = b_records;
@@ -361,6 +399,7 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                         match pending.next(&rx, Topic::Collisions) {
                             Some(m) => {
                                 ra.batch = CollisionBatch::decode(&m.data).map_err(bad_a)?;
+                                side_a.resolve(&mut ra.batch).map_err(bad_a)?;
                                 ra.at = 0;
                                 ra.times = (m.log_time, m.publish_time);
                             }
@@ -464,8 +503,10 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
             }
             Topic::Snapshots => {
                 let sb = msg.snapshot().map_err(bad_b)?;
+                side_b.snapshot(&sb);
                 if let Some(ma) = pending.next(&rx, Topic::Snapshots) {
                     let sa = Snapshot::decode(&ma.data).map_err(bad_a)?;
+                    side_a.snapshot(&sa);
                     compare_times(
                         &mut report,
                         options,

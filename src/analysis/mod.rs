@@ -7,6 +7,7 @@
 
 pub mod diff;
 pub mod export;
+pub mod records;
 pub mod recover;
 pub mod render;
 pub mod replay;

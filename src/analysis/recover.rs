@@ -142,9 +142,15 @@ pub fn recover(input: &Path, output: &Path, force: bool) -> Result<Recovery> {
     let kept_until = verification.replay_end.map_or(0.0, |r| r.0);
     let (mut seen_samples, mut seen_snapshots) = (0u64, 0u64);
     let bad = |m: String| Error::bad_log(input, m);
+    // The records' times (a compact batch stores none), for a batch cut short.
+    let mut config: Option<crate::config::Config> = None;
+    let mut resolver: Option<crate::analysis::records::Resolver> = None;
     read_log(input, |m: &LogMessage| {
         match m.topic {
             Topic::Run => {
+                if let Some(c) = crate::analysis::replay::start_config(input, m)? {
+                    config = Some(c);
+                }
                 let end = m.run().map_err(bad)?.get("type").and_then(|t| t.as_str()) == Some("end");
                 if !end || own_end {
                     copy.message(m)?;
@@ -155,6 +161,11 @@ pub fn recover(input: &Path, output: &Path, force: bool) -> Result<Recovery> {
                 if b.first_index >= keep || b.is_empty() {
                     return Ok(Flow::Continue);
                 }
+                resolver
+                    .as_mut()
+                    .ok_or_else(|| bad("collision records before the first snapshot".into()))?
+                    .resolve(&mut b)
+                    .map_err(|e| bad(format!("the log does not replay: {e}")))?;
                 let take = ((keep - b.first_index) as usize).min(b.len());
                 last_time = last_time.max(b.t[take - 1]);
                 if take == b.len() {
@@ -186,6 +197,9 @@ pub fn recover(input: &Path, output: &Path, force: bool) -> Result<Recovery> {
                 seen_snapshots += 1;
                 if seen_snapshots <= kept_snapshots {
                     let s = m.snapshot().map_err(bad)?;
+                    if let (None, Some(c)) = (&resolver, &config) {
+                        resolver = Some(crate::analysis::records::Resolver::new(c, &s));
+                    }
                     last_time = last_time.max(s.time);
                     copy.snapshot(&s, m.log_time)?;
                     snapshots += 1;

@@ -5,9 +5,11 @@
 
 use std::path::Path;
 
+use crate::config::CollisionLevel;
 use crate::config::Config;
 use crate::error::{Error, Result};
-use crate::log::{read_log, CollisionRecord, Flow, Snapshot, Topic};
+use crate::log::collisions::Columns;
+use crate::log::{read_log, CollisionBatch, CollisionRecord, Flow, Snapshot, Topic};
 use crate::physics::collision::{self, energy_loss, DiskState};
 use crate::physics::geometry::{PeriodicBox, Vec2};
 use crate::physics::restitution::Law;
@@ -66,50 +68,127 @@ impl Replayer {
     }
 
     /// Applies one collision record, checking that the reconstruction gives the impact
-    /// speed and restitution coefficient that were recorded.
+    /// speed and restitution coefficient that were recorded or derived.
     pub fn apply(&mut self, r: &CollisionRecord) -> std::result::Result<(), Mismatch> {
+        self.step(r.t, r.i, r.j, Some(r.g), Some(r.eps)).map(|_| ())
+    }
+
+    /// Applies the collision of disks `i` and `j` at `t`, checking the impact speed and ε
+    /// against `g` and `eps` where they are known; returns the whole record.
+    pub fn step(
+        &mut self,
+        t: f64,
+        i: u32,
+        j: u32,
+        g: Option<f64>,
+        eps: Option<f64>,
+    ) -> std::result::Result<CollisionRecord, Mismatch> {
+        self.check_ids(t, i, j)?;
         let index = self.collisions;
-        let what = || format!("collision {index} (t = {}, disks {} and {})", r.t, r.i, r.j);
-        let n = self.disks.len() as u32;
-        if r.i >= n || r.j >= n || r.i == r.j {
-            return Err(Mismatch {
-                what: what(),
-                detail: format!("disk ids out of range for N = {n}"),
-            });
-        }
+        let what = || format!("collision {index} (t = {t}, disks {i} and {j})");
         // Also refuses a NaN time.
-        if r.t
-            .partial_cmp(&self.now)
+        if t.partial_cmp(&self.now)
             .is_none_or(|o| o == std::cmp::Ordering::Less)
         {
             return Err(Mismatch {
                 what: what(),
-                detail: format!("time {} before the previous event at {}", r.t, self.now),
+                detail: format!("time {t} before the previous event at {}", self.now),
             });
         }
-        let (i, j) = (r.i as usize, r.j as usize);
-        let (mut a, mut b) = (self.disks[i], self.disks[j]);
-        let Some(hit) = collision::collide(&mut a, &mut b, r.t, &self.bx, &self.law) else {
+        let (iu, ju) = (i as usize, j as usize);
+        let (mut a, mut b) = (self.disks[iu], self.disks[ju]);
+        let Some(hit) = collision::collide(&mut a, &mut b, t, &self.bx, &self.law) else {
             return Err(Mismatch {
                 what: what(),
                 detail: "the disks are not approaching each other at that time".into(),
             });
         };
-        if hit.g.to_bits() != r.g.to_bits() || hit.eps.to_bits() != r.eps.to_bits() {
+        let differs = |recorded: Option<f64>, rebuilt: f64| {
+            recorded.is_some_and(|x| x.to_bits() != rebuilt.to_bits())
+        };
+        if differs(g, hit.g) || differs(eps, hit.eps) {
+            let show =
+                |x: Option<f64>| x.map_or("(not recorded)".to_string(), |x| format!("{x:e}"));
             return Err(Mismatch {
                 what: what(),
                 detail: format!(
-                    "recorded g = {:e}, eps = {}; reconstructed g = {:e}, eps = {}",
-                    r.g, r.eps, hit.g, hit.eps
+                    "recorded g = {}, eps = {}; reconstructed g = {:e}, eps = {:e}",
+                    show(g),
+                    show(eps),
+                    hit.g,
+                    hit.eps
                 ),
             });
         }
-        self.disks[i] = a;
-        self.disks[j] = b;
+        self.disks[iu] = a;
+        self.disks[ju] = b;
         self.dissipated += energy_loss(hit.g, hit.eps, self.mass);
         self.collisions += 1;
-        self.now = r.t;
+        self.now = t;
+        Ok(CollisionRecord {
+            t,
+            i,
+            j,
+            g: hit.g,
+            eps: hit.eps,
+        })
+    }
+
+    fn check_ids(&self, t: f64, i: u32, j: u32) -> std::result::Result<(), Mismatch> {
+        let n = self.disks.len() as u32;
+        if i >= n || j >= n || i == j {
+            return Err(Mismatch {
+                what: format!("collision {} (t = {t}, disks {i} and {j})", self.collisions),
+                detail: format!("disk ids out of range for N = {n}"),
+            });
+        }
         Ok(())
+    }
+
+    /// The time of a compact record: the pair's predicted contact time
+    /// ([`collision::predicted_contact_time`]) with the recorded correction added to its
+    /// bit pattern.
+    pub fn compact_time(&self, i: u32, j: u32, t_corr: u64) -> std::result::Result<f64, Mismatch> {
+        self.check_ids(f64::NAN, i, j)?;
+        let (a, b) = (&self.disks[i as usize], &self.disks[j as usize]);
+        let predicted = collision::predicted_contact_time(a, b, &self.bx, self.sigma2);
+        Ok(f64::from_bits(predicted.to_bits().wrapping_add(t_corr)))
+    }
+
+    /// The time of record `k` of a decoded batch of either kind (compact: from the
+    /// replay's state, so only for the next record to apply).
+    pub fn record_time(
+        &self,
+        batch: &CollisionBatch,
+        k: usize,
+    ) -> std::result::Result<f64, Mismatch> {
+        match batch.columns {
+            Columns::Full => Ok(batch.t[k]),
+            Columns::Compact => self.compact_time(batch.i[k], batch.j[k], batch.t_corr[k]),
+        }
+    }
+
+    /// Applies record `k` of a decoded batch of either kind, checking what it stores.
+    pub fn apply_from(
+        &mut self,
+        batch: &CollisionBatch,
+        k: usize,
+    ) -> std::result::Result<CollisionRecord, Mismatch> {
+        let t = self.record_time(batch, k)?;
+        let (g, eps) = (batch.g.get(k).copied(), batch.eps.get(k).copied());
+        self.step(t, batch.i[k], batch.j[k], g, eps)
+    }
+
+    /// Applies a compact record: its time from [`Replayer::compact_time`], its impact
+    /// speed and ε from the collision.
+    pub fn apply_compact(
+        &mut self,
+        i: u32,
+        j: u32,
+        t_corr: u64,
+    ) -> std::result::Result<CollisionRecord, Mismatch> {
+        let t = self.compact_time(i, j, t_corr)?;
+        self.step(t, i, j, None, None)
     }
 
     /// When disks `i` and `j` (ids below N) touch, predicted from their reference states
@@ -256,16 +335,23 @@ pub fn state_at(path: &Path, t: f64) -> Result<(Config, Snapshot)> {
                     return Ok(Flow::Continue);
                 };
                 for k in 0..batch.len() {
-                    let rec = batch.get(k);
                     if batch.first_index + (k as u64) < r.collisions {
                         continue; // before the snapshot started from
                     }
-                    if rec.t > t {
-                        return Ok(Flow::Stop);
-                    }
-                    if let Err(m) = r.apply(&rec) {
-                        failure = Some(m);
-                        return Ok(Flow::Stop);
+                    let applied = r.record_time(&batch, k).and_then(|time| {
+                        if time > t {
+                            Ok(false)
+                        } else {
+                            r.apply_from(&batch, k).map(|_| true)
+                        }
+                    });
+                    match applied {
+                        Ok(true) => {}
+                        Ok(false) => return Ok(Flow::Stop),
+                        Err(m) => {
+                            failure = Some(m);
+                            return Ok(Flow::Stop);
+                        }
                     }
                 }
             }
@@ -324,6 +410,16 @@ pub fn state_at(path: &Path, t: f64) -> Result<(Config, Snapshot)> {
     let config = config.ok_or_else(|| Error::bad_log(path, "no /run start message"))?;
     let r = replayer
         .ok_or_else(|| Error::bad_log(path, format!("no snapshot at or before t = {t}")))?;
+    if config.record.collisions == CollisionLevel::Off && r.now != t {
+        return Err(Error::OutOfRange {
+            path: path.to_path_buf(),
+            message: format!(
+                "this log records no collisions (record.collisions = off): the state is known \
+                 only at its snapshots' times, and the last one before t = {t} is at t = {}",
+                r.now
+            ),
+        });
+    }
     Ok((config, r.snapshot_at(0, t)))
 }
 
@@ -336,6 +432,8 @@ pub fn resume_point(path: &Path) -> Result<(Config, Snapshot, f64)> {
     let mut last: Option<(Snapshot, f64)> = None;
     let mut failure: Option<Mismatch> = None;
     let mut first_sample: Option<EnergySample> = None;
+    // Energy dissipated by collision count, from the samples (for a log without records).
+    let mut sampled: std::collections::HashMap<u64, f64> = Default::default();
     read_log(path, |msg| {
         let bad = |m: String| Error::bad_log(path, m);
         match msg.topic {
@@ -353,6 +451,14 @@ pub fn resume_point(path: &Path) -> Result<(Config, Snapshot, f64)> {
                         last = Some((snap, r.dissipated));
                         replayer = Some(r);
                     }
+                    // No records to replay: the last snapshot is the state.
+                    Some(r)
+                        if config
+                            .as_ref()
+                            .is_some_and(|c| c.record.collisions == CollisionLevel::Off) =>
+                    {
+                        last = Some((snap, r.dissipated));
+                    }
                     Some(r) => {
                         if let Err(m) = r.check_snapshot(&snap) {
                             failure = Some(m);
@@ -366,7 +472,7 @@ pub fn resume_point(path: &Path) -> Result<(Config, Snapshot, f64)> {
                 let batch = msg.collisions().map_err(bad)?;
                 if let Some(r) = replayer.as_mut() {
                     for k in 0..batch.len() {
-                        if let Err(m) = r.apply(&batch.get(k)) {
+                        if let Err(m) = r.apply_from(&batch, k) {
                             failure = Some(m);
                             return Ok(Flow::Stop);
                         }
@@ -375,8 +481,10 @@ pub fn resume_point(path: &Path) -> Result<(Config, Snapshot, f64)> {
             }
             Topic::Log => {}
             Topic::Energy => {
+                let s = msg.energy().map_err(bad)?;
+                sampled.insert(s.collisions, s.dissipated);
                 if first_sample.is_none() {
-                    first_sample = Some(msg.energy().map_err(bad)?);
+                    first_sample = Some(s);
                 }
             }
         }
@@ -389,7 +497,21 @@ pub fn resume_point(path: &Path) -> Result<(Config, Snapshot, f64)> {
         ));
     }
     let config = config.ok_or_else(|| Error::bad_log(path, "no /run start message"))?;
-    let (snap, dissipated) =
+    let (snap, mut dissipated) =
         last.ok_or_else(|| Error::bad_log(path, "no snapshot to resume from"))?;
+    if config.record.collisions == CollisionLevel::Off {
+        // No records to sum: the energy sample taken after as many collisions as the
+        // snapshot holds the engine's own running sum.
+        dissipated = *sampled
+            .get(&snap.collisions)
+            .ok_or_else(|| Error::OutOfRange {
+                path: path.to_path_buf(),
+                message: format!(
+                    "this log records no collisions (record.collisions = off) and has no energy \
+                 sample at its last snapshot (t = {}) to take the energy dissipated from",
+                    snap.time
+                ),
+            })?;
+    }
     Ok((config, snap, dissipated))
 }

@@ -38,9 +38,11 @@ use std::path::Path;
 use serde_json::Value;
 
 use crate::analysis::replay::{log_config, Mismatch, Replayer};
+use crate::config::CollisionLevel;
 use crate::config::Config;
 use crate::error::{Error, Result};
-use crate::log::{read_log, Flow, LogMessage, LogSummary, Snapshot, Topic};
+use crate::log::collisions::Columns;
+use crate::log::{read_log, CollisionBatch, Flow, LogMessage, LogSummary, Snapshot, Topic};
 use crate::run::observer::{EnergySample, RunEnd, StopReason};
 use crate::run::{SampleGrid, SnapshotMarks};
 
@@ -81,6 +83,15 @@ impl Due {
             Due::Snapshot(s) => s.collisions,
         }
     }
+}
+
+/// One record as the log gives it: g and ε where stored.
+struct Rec {
+    t: f64,
+    i: u32,
+    j: u32,
+    g: Option<f64>,
+    eps: Option<f64>,
 }
 
 /// The checks of one pass, fed the log's messages in file order.
@@ -183,7 +194,20 @@ impl<'a> Verifier<'a> {
             Topic::Run => {
                 let v = msg.run().map_err(bad)?;
                 match v.get("type").and_then(Value::as_str) {
-                    Some("start") => self.start(v),
+                    Some("start") => {
+                        let outcome = self.start(v);
+                        let level = self.config.as_ref().map(|c| c.record.collisions);
+                        if level == Some(CollisionLevel::Off) {
+                            return Err(Error::OutOfRange {
+                                path: self.path.to_path_buf(),
+                                message: "this log records no collisions (record.collisions = \
+                                          off), so there is nothing to replay or verify; info, \
+                                          stats and export read its samples and snapshots"
+                                    .into(),
+                            });
+                        }
+                        outcome
+                    }
                     _ => Ok(()), // the end message: checked by `finish`
                 }
             }
@@ -208,7 +232,7 @@ impl<'a> Verifier<'a> {
                 }
                 let mut outcome = Ok(());
                 for k in 0..batch.len() {
-                    outcome = self.reach().and_then(|()| self.apply(&batch.get(k)));
+                    outcome = self.reach().and_then(|()| self.apply(&batch, k));
                     if outcome.is_err() {
                         break;
                     }
@@ -449,8 +473,33 @@ impl<'a> Verifier<'a> {
 
     /// Applies one record; a sample taken after exactly the records before it must not
     /// be later than it.
-    fn apply(&mut self, rec: &crate::log::CollisionRecord) -> std::result::Result<(), Mismatch> {
+    fn apply(&mut self, batch: &CollisionBatch, k: usize) -> std::result::Result<(), Mismatch> {
         let r = self.replayer.as_mut().expect("after the first snapshot");
+        let compact = batch.columns == Columns::Compact;
+        let level = self.config.as_ref().map(|c| c.record.collisions);
+        if compact != (level == Some(CollisionLevel::Compact)) {
+            return Err(mismatch(
+                format!("collision batch at record {}", batch.first_index),
+                format!(
+                    "{} records in a log whose config says record.collisions = {}",
+                    if compact { "compact" } else { "full" },
+                    level.map_or("?", CollisionLevel::name)
+                ),
+            ));
+        }
+        let (i, j) = (batch.i[k], batch.j[k]);
+        let rec = Rec {
+            t: if compact {
+                r.compact_time(i, j, batch.t_corr[k])?
+            } else {
+                batch.t[k]
+            },
+            i,
+            j,
+            g: batch.g.get(k).copied(),
+            eps: batch.eps.get(k).copied(),
+        };
+        let rec = &rec;
         if self.format2 && rec.i > rec.j {
             return Err(mismatch(
                 format!(
@@ -489,7 +538,7 @@ impl<'a> Verifier<'a> {
                 ));
             }
         }
-        r.apply(rec)
+        r.step(rec.t, rec.i, rec.j, rec.g, rec.eps).map(|_| ())
     }
 
     /// Checks every queued sample and snapshot whose collision count the replay has

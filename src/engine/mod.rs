@@ -287,6 +287,9 @@ pub enum Scheduled {
 
 /// What [`Engine::next_event`] reports. Cell crossings and stale predictions are handled
 /// inside and not reported.
+// The collision is the common case, returned by value once per collision: boxing it
+// would allocate on every one.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Event {
     /// A collision was executed.
@@ -705,6 +708,7 @@ impl Engine {
         let (i, j) = (i.min(j), i.max(j));
         let t = self.now;
         let (mut a, mut b) = (self.disks[i].state, self.disks[j].state);
+        let before = [a, b];
         let (vi, vj) = (a.velocity(), b.velocity());
         let hit = collide(&mut a, &mut b, t, &self.bx, &self.law)?;
         self.disks[i].state = a;
@@ -732,6 +736,7 @@ impl Engine {
             vj_before: vj,
             vi_after: hit.v1,
             vj_after: hit.v2,
+            before,
         })
     }
 

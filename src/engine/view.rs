@@ -35,6 +35,9 @@ pub struct CollisionEvent {
     pub vi_after: Vec2,
     /// Velocity of j after.
     pub vj_after: Vec2,
+    /// The reference states of i and j before the collision (what the compact recording
+    /// level predicts the collision time from).
+    pub before: [DiskState; 2],
 }
 
 /// The engine's full state at one instant, borrowed.

@@ -58,8 +58,8 @@ pub const ENERGY_SCHEMA: (&str, &str) = (
 );
 /// Schema name and text of `/collisions`.
 pub const COLLISION_SCHEMA: (&str, &str) = (
-    "granlog.CollisionBatch.v2",
-    include_str!("../../schemas/granlog.CollisionBatch.v2.json"),
+    "granlog.CollisionBatch.v3",
+    include_str!("../../schemas/granlog.CollisionBatch.v3.json"),
 );
 /// Schema name and text of `/snapshots`.
 pub const SNAPSHOT_SCHEMA: (&str, &str) = (

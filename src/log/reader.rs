@@ -157,6 +157,16 @@ impl LogSummary {
             .unwrap_or(0)
     }
 
+    /// What the log records of each collision, from its start message's config (full
+    /// for logs before format 4, which knew no other level).
+    pub fn level(&self) -> crate::config::CollisionLevel {
+        self.start
+            .as_ref()
+            .and_then(|v| v.pointer("/config/record/collisions"))
+            .and_then(|v| serde_json::from_value(v.clone()).ok())
+            .unwrap_or_default()
+    }
+
     /// Finalized and carrying its end message: the run finished and the file is whole.
     pub fn complete(&self) -> bool {
         self.finalized && self.end.is_some() && self.damage.is_none() && !self.stopped_early
@@ -358,11 +368,17 @@ fn unknown_layout(topic: Topic, data: &[u8]) -> Option<String> {
 /// The end message's counts (collisions, snapshots, energy samples) against what the
 /// log holds: the first that differs, in words.
 pub fn end_counts_differ(s: &LogSummary, end: &RunEnd) -> Option<String> {
+    // A log without collision records holds none, whatever the run counted.
+    let off = s.level() == crate::config::CollisionLevel::Off;
     let held = [
         (
-            "collisions",
-            end.collisions,
-            s.first_collision + s.collisions,
+            "collision records",
+            if off { 0 } else { end.collisions },
+            if off {
+                s.collisions
+            } else {
+                s.first_collision + s.collisions
+            },
         ),
         ("snapshots", end.snapshots, s.snapshots),
         ("energy samples", end.samples, s.samples),

@@ -20,13 +20,15 @@ use std::thread::JoinHandle;
 
 use mcap::records::{MessageHeader, Metadata};
 
-use super::collisions::{CollisionBatch, CollisionRecord};
+use super::collisions::CollisionBatch;
 use super::format::*;
 use super::reader::{LogMessage, Topic};
 use super::snapshot::Snapshot;
-use crate::config::Config;
+use crate::config::{CollisionLevel, Config};
 use crate::error::{Error, Result};
 use crate::output::{OnFailure, Output};
+use crate::physics::collision::predicted_contact_time;
+use crate::physics::geometry::PeriodicBox;
 use crate::run::observer::{CollisionEvent, Derived, EnergySample, Observer, RunEnd, StateView};
 
 /// Batches the channel between the event loop and the writer thread holds.
@@ -76,6 +78,11 @@ pub struct Recorder {
     /// Warnings said before the run started (about its config), written after the
     /// start message.
     before_start: Vec<String>,
+    /// What is recorded of each collision.
+    level: CollisionLevel,
+    /// The box and σ², for the compact level's predicted times.
+    bx: PeriodicBox,
+    sigma2: f64,
 }
 
 /// Foxglove's log level of a warning.
@@ -122,6 +129,9 @@ impl Recorder {
             held: Vec::new(),
             before_start: Vec::new(),
             collisions: 0,
+            level: CollisionLevel::Full,
+            bx: PeriodicBox { l: 1.0 },
+            sigma2: 1.0,
         })
     }
 
@@ -203,6 +213,9 @@ impl Observer for Recorder {
         // A resumed run's records continue the run's numbering.
         self.collisions = state.collisions;
         self.batch.clear(state.collisions);
+        self.level = config.record.collisions;
+        self.bx = PeriodicBox { l: state.l };
+        self.sigma2 = config.sigma * config.sigma;
         self.send(Message::Start {
             config: Box::new(config.clone()),
             derived: Box::new(derived.clone()),
@@ -230,13 +243,16 @@ impl Observer for Recorder {
         if !self.held.is_empty() {
             self.send_held()?;
         }
-        self.batch.push(CollisionRecord {
-            t: e.t,
-            i: e.i,
-            j: e.j,
-            g: e.g,
-            eps: e.eps,
-        });
+        match self.level {
+            CollisionLevel::Full => self.batch.push_full(e.t, e.i, e.j, e.g),
+            CollisionLevel::Compact => {
+                let [a, b] = &e.before;
+                let predicted = predicted_contact_time(a, b, &self.bx, self.sigma2);
+                let t_corr = e.t.to_bits().wrapping_sub(predicted.to_bits());
+                self.batch.push_compact(e.t, e.i, e.j, t_corr);
+            }
+            CollisionLevel::Off => return Ok(()),
+        }
         if self.batch.len() >= BATCH_SIZE {
             self.send_batch()?;
         }

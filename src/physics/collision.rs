@@ -3,7 +3,7 @@
 //! same ones, which is what makes replay from a log exact.
 
 use crate::physics::geometry::{fly, PeriodicBox, Vec2};
-use crate::physics::restitution::{tc_forces_elastic, Law};
+use crate::physics::restitution::Law;
 
 /// Time until contact of two disks at separation `r` = r₁ − r₂ with relative velocity
 /// `v` = v₁ − v₂, for contact distance σ (`sigma2` = σ²).
@@ -202,6 +202,17 @@ pub fn pair_contact_time(
     t_star + contact_delay(r, v, sigma2)
 }
 
+/// The contact time the compact recording level predicts for a colliding pair from the
+/// two disks' reference states before the collision: [`pair_contact_time`] with `now` the
+/// later reference time, t* = max(tₐ, t_b). The recorder and every reader compute it
+/// alike; the log stores only how its bit pattern differs from the time's (zero when
+/// the engine's own prediction chose the same periodic image, nearly always).
+#[inline]
+pub fn predicted_contact_time(a: &DiskState, b: &DiskState, bx: &PeriodicBox, sigma2: f64) -> f64 {
+    let t_star = if b.t > a.t { b.t } else { a.t };
+    pair_contact_time(a, b, bx, sigma2, t_star)
+}
+
 /// [`pair_contact_time`] of disk `a` with two disks at once, `b[0]` and `b[1]`: the same
 /// operations in the same order, on the two lanes of an SSE2 register (IEEE-754 sums,
 /// products, quotients and square roots are exact to the bit whatever the unit that
@@ -330,9 +341,7 @@ pub fn collide(
 ) -> Option<Impact> {
     let ra = a.position_at(t);
     let rb = b.position_at(t);
-    let force_elastic = law
-        .tc()
-        .is_some_and(|tc| tc_forces_elastic(t, a.last_collision(), b.last_collision(), tc));
+    let force_elastic = law.forces_elastic(t, a.last_collision(), b.last_collision());
     let hit = resolve(
         bx.separation(ra, rb),
         a.velocity(),

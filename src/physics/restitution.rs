@@ -66,6 +66,26 @@ impl Law {
         }
     }
 
+    /// The ε a collision at time `t` with impact speed `g` gets, its disks' previous
+    /// collisions at `last_a` and `last_b` (`None`: never): 1 when the TC model forces it
+    /// elastic ([`tc_forces_elastic`]), else [`Law::eps`]. What the engine applies, and
+    /// how every reader of a log derives the ε it does not store.
+    #[inline]
+    pub fn applied(&self, g: f64, t: f64, last_a: Option<f64>, last_b: Option<f64>) -> f64 {
+        if self.forces_elastic(t, last_a, last_b) {
+            1.0
+        } else {
+            self.eps(g)
+        }
+    }
+
+    /// Whether the TC model (if any) makes a collision at `t` elastic.
+    #[inline]
+    pub fn forces_elastic(&self, t: f64, last_a: Option<f64>, last_b: Option<f64>) -> bool {
+        self.tc()
+            .is_some_and(|tc| tc_forces_elastic(t, last_a, last_b, tc))
+    }
+
     /// The TC-model duration, if this law uses one.
     #[inline]
     pub fn tc(&self) -> Option<f64> {

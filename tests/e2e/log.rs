@@ -30,16 +30,26 @@ fn read_back_gives_exactly_what_the_engine_produced() {
     let produced = record(&path, &config);
 
     let mut records: Vec<CollisionRecord> = Vec::new();
+    let mut resolver: Option<granlog::analysis::records::Resolver> = None;
     let mut samples = Vec::new();
     let mut snapshots = Vec::new();
     let summary = read_log(&path, |msg| {
         match msg.topic {
             Topic::Collisions => {
-                let b = msg.collisions().unwrap();
+                // ε is not stored: derived, it must be what the engine applied.
+                let mut b = msg.collisions().unwrap();
+                assert!(b.eps.is_empty());
+                resolver.as_mut().unwrap().resolve(&mut b).unwrap();
                 records.extend((0..b.len()).map(|k| b.get(k)));
             }
             Topic::Energy => samples.push(msg.energy().unwrap()),
-            Topic::Snapshots => snapshots.push(msg.snapshot().unwrap()),
+            Topic::Snapshots => {
+                let s = msg.snapshot().unwrap();
+                if resolver.is_none() {
+                    resolver = Some(granlog::analysis::records::Resolver::new(&config, &s));
+                }
+                snapshots.push(s);
+            }
             Topic::Run | Topic::Log => {}
         }
         Ok(Flow::Continue)
@@ -432,7 +442,15 @@ fn decode_by_schema(schema: &serde_json::Value, data: &[u8]) -> BTreeMap<String,
         at += f.size;
     }
     let count = out["count"][0] as usize;
-    for f in fields(schema, "columns") {
+    // Layout 3: the columns of the header's kind.
+    let columns = match out.get("kind") {
+        Some(kind) => {
+            let by_kind = &schema["columns_by_kind"][kind[0].to_string()];
+            fields(&serde_json::json!({ "columns": by_kind }), "columns")
+        }
+        None => fields(schema, "columns"),
+    };
+    for f in columns {
         let bytes = &data[at..at + count * f.size];
         at += count * f.size;
         let mut values: Vec<u64> = (0..count)
@@ -509,10 +527,7 @@ fn the_binary_schemas_decode_what_the_encoder_writes() {
                         theirs["g"],
                         ours.g.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
                     );
-                    assert_eq!(
-                        theirs["eps"],
-                        ours.eps.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
-                    );
+                    assert!(!theirs.contains_key("eps") && ours.eps.is_empty());
                     batches += 1;
                 }
                 granlog::log::Topic::Snapshots => {

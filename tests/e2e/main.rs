@@ -12,6 +12,7 @@ mod export;
 mod golden;
 mod integrity;
 mod layers;
+mod levels;
 mod log;
 mod mutation;
 mod physics;

@@ -2,9 +2,10 @@
 
 use std::process::Command;
 
-use crate::common::{record, rewrite, small, temp_dir, Collector};
+use crate::common::{record, records, rewrite, small, temp_dir, Collector};
 use granlog::analysis::replay::state_at;
 use granlog::analysis::verify::verify_log;
+use granlog::config::CollisionLevel;
 use granlog::physics::restitution::Law;
 use granlog::run::{simulate, Control};
 
@@ -26,14 +27,36 @@ fn verify_passes_for_every_law() {
         Law::Viscoelastic { beta: 1e-4 },
     ];
     for (k, law) in laws.into_iter().enumerate() {
-        let path = dir.join(format!("law{k}.mcap"));
-        let produced = record(&path, &small(500, 0.25, law, 40.0, 30 + k as u64));
-        let v = verify_log(&path, |_| {}).unwrap();
-        assert_eq!(v.mismatch, None, "{law:?}");
-        assert_eq!(v.collisions, produced.collisions.len() as u64);
-        assert_eq!(v.snapshots, produced.snapshots.len() as u64);
-        assert_eq!(v.samples, produced.samples.len() as u64);
-        assert!(v.summary.complete());
+        for level in [CollisionLevel::Full, CollisionLevel::Compact] {
+            let path = dir.join(format!("law{k}-{}.mcap", level.name()));
+            let mut config = small(500, 0.25, law, 40.0, 30 + k as u64);
+            config.record.collisions = level;
+            let produced = record(&path, &config);
+            let v = verify_log(&path, |_| {}).unwrap();
+            assert_eq!(v.mismatch, None, "{law:?} {level:?}");
+            assert_eq!(v.collisions, produced.collisions.len() as u64);
+            assert_eq!(v.snapshots, produced.snapshots.len() as u64);
+            assert_eq!(v.samples, produced.samples.len() as u64);
+            assert!(v.summary.complete());
+            // What a reader derives (ε always; t and g at the compact level) is what the
+            // engine had, record by record, to the bit.
+            let read = records(&path);
+            assert_eq!(read.len(), produced.collisions.len());
+            for (r, e) in read.iter().zip(&produced.collisions) {
+                let bits = |x: f64| x.to_bits();
+                assert!(
+                    (bits(r.t), r.i, r.j, bits(r.g), bits(r.eps))
+                        == (bits(e.t), e.i, e.j, bits(e.g), bits(e.eps)),
+                    "{law:?} {level:?}: collision {} read as {r:?}, the engine had {e:?}",
+                    e.index
+                );
+            }
+            // The TC model's case is tested only if it forced some collisions elastic.
+            if law.tc().is_some() {
+                let forced = produced.collisions.iter().filter(|e| e.eps == 1.0).count();
+                assert!(forced > 0 && forced < produced.collisions.len(), "{forced}");
+            }
+        }
     }
 }
 
@@ -43,16 +66,27 @@ fn verify_finds_an_altered_record() {
     let path = dir.join("good.mcap");
     record(&path, &small(400, 0.2, Law::PAPER, 30.0, 40));
     let target = 5000u64;
-    for (field, name) in [(0, "t"), (1, "g"), (2, "j"), (3, "eps")] {
+    let compact = dir.join("compact.mcap");
+    let mut config = small(400, 0.2, Law::PAPER, 30.0, 40);
+    config.record.collisions = CollisionLevel::Compact;
+    record(&compact, &config);
+    for (field, name) in [
+        (0, "t"),
+        (1, "g"),
+        (2, "j"),
+        (3, "t_corr"),
+        (4, "j-compact"),
+    ] {
+        let source = if field >= 3 { &compact } else { &path };
         let bad = dir.join(format!("bad-{name}.mcap"));
-        rewrite(&path, &bad, |b| {
+        rewrite(source, &bad, |b| {
             let k = target.wrapping_sub(b.first_index) as usize;
             if k < b.len() {
                 match field {
                     0 => b.t[k] += 1e-9,
                     1 => b.g[k] *= 1.0 + 1e-15,
-                    2 => b.j[k] = (b.j[k] + 1) % 400,
-                    _ => b.eps[k] = if b.eps[k] == 1.0 { 0.6 } else { 1.0 },
+                    3 => b.t_corr[k] = b.t_corr[k].wrapping_add(1),
+                    _ => b.j[k] = (b.j[k] + 1) % 400,
                 }
             }
         });
@@ -62,7 +96,7 @@ fn verify_finds_an_altered_record() {
             .unwrap_or_else(|| panic!("altered {name} not found"));
         // An altered time moves the collision: it shows there or at the next record.
         assert!(
-            v.collisions == target || (field == 0 && v.collisions == target + 1),
+            v.collisions == target || (field % 3 == 0 && v.collisions == target + 1),
             "altered {name} of record {target}, mismatch reported after {} records: {m}",
             v.collisions
         );

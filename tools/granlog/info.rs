@@ -114,6 +114,10 @@ fn render_info(s: &LogSummary) -> String {
                 ),
             );
             line("law", c.restitution.describe());
+            line(
+                "recording",
+                format!("collisions {}", c.record.collisions.describe()),
+            );
             let stop = [
                 ("until_cpp", c.stop.until_cpp),
                 ("until_time", c.stop.until_time),

@@ -7,6 +7,7 @@ use std::time::Instant;
 
 use clap::{Args, ValueEnum};
 
+use granlog::config::CollisionLevel;
 use granlog::log::{read_log, refuse_same_file, Flow, Recorder};
 use granlog::output::{partial_path, OnFailure, Output};
 use granlog::physics::restitution::Law;
@@ -94,6 +95,11 @@ pub struct RunArgs {
     /// Snapshot every this many collisions per particle, 2C/N [default: 50].
     #[arg(long)]
     snapshot_every_cpp: Option<f64>,
+    /// What is recorded of each collision: `full` (t, i, j, g), `compact` (i, j; t and g
+    /// rebuilt by replaying the log, about a third of the size) or `off` (energy samples
+    /// and snapshots only) [default: full].
+    #[arg(long, value_name = "full|compact|off", value_parser = parse_level)]
+    record_collisions: Option<CollisionLevel>,
     /// Spacing of the linear energy-sample grid, or `none` [default: 10].
     #[arg(long, value_name = "DT|none", value_parser = parse_spacing)]
     sample_dt: Option<Spacing>,
@@ -281,6 +287,9 @@ fn build_config(args: &RunArgs) -> Result<Config> {
     }
     if let Some(v) = args.snapshot_every_cpp {
         c.record.snapshot_every_cpp = Some(v);
+    }
+    if let Some(v) = args.record_collisions {
+        c.record.collisions = v;
     }
     if let Some(Spacing(v)) = args.sample_dt {
         c.record.sample_dt = v;
@@ -625,4 +634,10 @@ impl Done<'_> {
         }
         s
     }
+}
+
+/// `--record-collisions`: one of the level names.
+fn parse_level(s: &str) -> std::result::Result<CollisionLevel, String> {
+    serde_json::from_value(serde_json::Value::String(s.to_string()))
+        .map_err(|_| format!("`{s}` is not a recording level: use full, compact or off"))
 }

@@ -203,49 +203,58 @@ pub fn render_stats(path: &Path, s: &Stats) -> String {
             opt(p.late_time)
         );
     }
-    let _ = writeln!(o, "\ncollisions in logarithmic time bins (frequency per disk; pressure from the collision impulses)");
-    let _ = writeln!(
-        o,
-        "{:>11} {:>11} {:>10} {:>11} {:>11} {:>7} {:>9} {:>11} {:>8}",
-        "t from",
-        "t to",
-        "count",
-        "frequency",
-        "Enskog",
-        "ratio",
-        "inelastic",
-        "loss rate",
-        "P/(nT)"
-    );
-    for b in &s.collisions {
+    if s.config.record.collisions == granlog::config::CollisionLevel::Off {
         let _ = writeln!(
             o,
-            "{:>11.3e} {:>11.3e} {:>10} {:>11.4e} {:>11.4e} {:>7.4} {:>9.4} {:>11.4e} {:>8.4}",
-            b.t_start,
-            b.t_end,
-            b.collisions,
-            b.frequency,
-            b.enskog,
-            b.frequency / b.enskog,
-            b.inelastic_fraction,
-            b.loss_rate,
-            b.pressure_ratio
+            "\ncollision statistics (frequency, Enskog ratio, losses, pressure, impact speeds): \
+             none, this log records no collisions (record.collisions = off); the temperature \
+             above and the snapshots below are from its samples and snapshots"
+        );
+    } else {
+        let _ = writeln!(o, "\ncollisions in logarithmic time bins (frequency per disk; pressure from the collision impulses)");
+        let _ = writeln!(
+            o,
+            "{:>11} {:>11} {:>10} {:>11} {:>11} {:>7} {:>9} {:>11} {:>8}",
+            "t from",
+            "t to",
+            "count",
+            "frequency",
+            "Enskog",
+            "ratio",
+            "inelastic",
+            "loss rate",
+            "P/(nT)"
+        );
+        for b in &s.collisions {
+            let _ = writeln!(
+                o,
+                "{:>11.3e} {:>11.3e} {:>10} {:>11.4e} {:>11.4e} {:>7.4} {:>9.4} {:>11.4e} {:>8.4}",
+                b.t_start,
+                b.t_end,
+                b.collisions,
+                b.frequency,
+                b.enskog,
+                b.frequency / b.enskog,
+                b.inelastic_fraction,
+                b.loss_rate,
+                b.pressure_ratio
+            );
+        }
+        let imp = &s.impact_speeds;
+        let mean: f64 = imp
+            .u
+            .iter()
+            .zip(&imp.density)
+            .map(|(u, d)| u * d)
+            .sum::<f64>()
+            * (imp.u[1] - imp.u[0]);
+        let _ = writeln!(
+            o,
+            "\nimpact speeds: {} records; mean g/v_T = {mean:.4} (molecular chaos: sqrt(pi/2) = 1.2533){}",
+            s.records,
+            imp.below_g_star.map_or(String::new(), |f| format!("; fraction with g <= g*: {f:.4}"))
         );
     }
-    let imp = &s.impact_speeds;
-    let mean: f64 = imp
-        .u
-        .iter()
-        .zip(&imp.density)
-        .map(|(u, d)| u * d)
-        .sum::<f64>()
-        * (imp.u[1] - imp.u[0]);
-    let _ = writeln!(
-        o,
-        "\nimpact speeds: {} records; mean g/v_T = {mean:.4} (molecular chaos: sqrt(pi/2) = 1.2533){}",
-        s.records,
-        imp.below_g_star.map_or(String::new(), |f| format!("; fraction with g <= g*: {f:.4}"))
-    );
     let _ = writeln!(o, "\nsnapshots (c = v/v_T; Maxwell in brackets; density variance Var(N)/<N> in boxes of side l)");
     let _ = writeln!(
         o,

@@ -128,7 +128,8 @@ pub fn mutant_seed(seed: u64, k: u64) -> u64 {
 // ---------------------------------------------------------------------------------------
 // Content
 
-/// One collision record, bit for bit, with its run index.
+/// One collision record as stored, bit for bit, with its run index: full records their
+/// t and g; compact ones their time correction (in `t`) and no g (0).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Record {
     pub index: u64,
@@ -136,7 +137,6 @@ pub struct Record {
     pub i: u32,
     pub j: u32,
     pub g: u64,
-    pub eps: u64,
 }
 
 /// One energy sample, bit for bit, without `events` (see the module doc).
@@ -213,13 +213,16 @@ pub fn read_content(path: &Path) -> Result<(LogSummary, Content), String> {
     let summary = read_log(path, |m| {
         let step = match m.topic {
             Topic::Collisions => m.collisions().map(|b| {
-                c.records.extend((0..b.len()).map(|k| Record {
-                    index: b.first_index + k as u64,
-                    t: b.t[k].to_bits(),
-                    i: b.i[k],
-                    j: b.j[k],
-                    g: b.g[k].to_bits(),
-                    eps: b.eps[k].to_bits(),
+                c.records.extend((0..b.len()).map(|k| {
+                    Record {
+                        index: b.first_index + k as u64,
+                        t: b.t
+                            .get(k)
+                            .map_or(b.t_corr.get(k).copied().unwrap_or(0), |t| t.to_bits()),
+                        i: b.i[k],
+                        j: b.j[k],
+                        g: b.g.get(k).map_or(0, |g| g.to_bits()),
+                    }
                 }))
             }),
             Topic::Energy => m.energy().map(|s| c.samples.push(Sample::of(&s))),
@@ -1046,12 +1049,23 @@ pub fn edit(p: &mut Parsed, kind: Kind, rng: &mut Rng) -> String {
             let what = if b.is_empty() || rng.chance(1, 12) {
                 format!("first_index {}", tweak_u64(&mut b.first_index, rng))
             } else {
+                let compact = !b.t_corr.is_empty();
                 match rng.below(6) {
+                    0 | 4 if compact => {
+                        format!("t_corr[{r}] {}", tweak_u64(&mut b.t_corr[r], rng))
+                    }
                     0 => format!("t[{r}] {}", tweak_f64(&mut b.t[r], rng)),
                     1 => format!("i[{r}] {}", tweak_u32(&mut b.i[r], rng)),
                     2 => format!("j[{r}] {}", tweak_u32(&mut b.j[r], rng)),
+                    3 if compact => format!("span {}", {
+                        let (a, z) = b.span.unwrap_or((0.0, 0.0));
+                        let mut z = z;
+                        let said = tweak_f64(&mut z, rng);
+                        b.span = Some((a, z));
+                        said
+                    }),
                     3 => format!("g[{r}] {}", tweak_f64(&mut b.g[r], rng)),
-                    4 => format!("eps[{r}] {}", tweak_f64(&mut b.eps[r], rng)),
+                    4 => format!("t[{r}] {}", tweak_f64(&mut b.t[r], rng)),
                     _ => {
                         std::mem::swap(&mut b.i[r], &mut b.j[r]);
                         format!("i[{r}] and j[{r}] swapped")
@@ -1610,6 +1624,7 @@ pub fn small(n: u64, law: Law, cpp: f64, seed: u64) -> Config {
             samples_per_decade: Some(10),
             log_t_min: 0.01,
             snapshot_every_cpp: Some(cpp / 4.0),
+            collisions: Default::default(),
         },
         ..Config::default()
     }
@@ -1624,6 +1639,15 @@ pub fn specs(big: u64, scale: f64) -> Vec<Spec> {
         Spec {
             name: "step-64",
             make: Make::Fresh(step.clone()),
+        },
+        Spec {
+            // The compact recording level: times and impact speeds only from the replay.
+            name: "compact-step-64",
+            make: Make::Fresh({
+                let mut c = small(64, Law::PAPER, 20.0 * scale, 11);
+                c.record.collisions = granlog::config::CollisionLevel::Compact;
+                c
+            }),
         },
         Spec {
             name: "constant-200",

@@ -27,7 +27,10 @@ def decode_columns(layout, data):
         offset += dtype.itemsize
     count = header["count"]
     columns = {}
-    for col in layout["columns"]:
+    # Layout 3 of /collisions: the columns depend on the header's kind.
+    cols = layout["columns_by_kind"][str(header["kind"])] if "columns_by_kind" in layout \
+        else layout["columns"]
+    for col in cols:
         dtype = np.dtype(col["dtype"])
         size = dtype.itemsize
         if col.get("shuffle"):
@@ -43,6 +46,29 @@ def decode_columns(layout, data):
     if offset != len(data):
         raise ValueError(f"{layout['name']}: {len(data)} bytes, layout says {offset}")
     return header, columns
+
+
+def restitution(law, t, i, j, g, last):
+    """The eps each record got, from g and the law (docs/format.md, "Collision records");
+    `last` holds every disk's previous collision time (NaN: none), for the TC model."""
+    kind = law["law"]
+    if kind == "elastic":
+        eps = np.ones_like(g)
+    elif kind == "constant":
+        eps = np.full_like(g, law["eps"])
+    elif kind == "step":
+        eps = np.where(g > law["g_star"], law["eps_star"], 1.0)
+    else:  # viscoelastic, the series held beyond x = 0.25 (the same to rounding, not to the bit)
+        x = np.minimum((law["beta"] * g) ** 0.2, 0.25)
+        eps = 1.0 - 1.15344 * x + 0.79826 * x * x
+    tc = law.get("tc")
+    if tc is not None:
+        for k in range(len(t)):
+            a, b = last[i[k]], last[j[k]]
+            if (not np.isnan(a) and t[k] - a < tc) or (not np.isnan(b) and t[k] - b < tc):
+                eps[k] = 1.0
+            last[i[k]] = last[j[k]] = t[k]
+    return eps
 
 
 def read(path):
@@ -64,6 +90,8 @@ def main(path):
     piece = None
     losses = 0.0
     first = None
+    last_collision = None
+    compact = False
     messages, damage = read(path)
     for schema, channel, message in messages:
             if channel.topic == "/run":
@@ -80,7 +108,17 @@ def main(path):
                 assert head["first_index"] == first + collisions, "collision batches not contiguous"
                 collisions += head["count"]
                 batches += 1
-                losses += float(np.sum(0.25 * (1 - c["eps"] ** 2) * c["g"] ** 2))
+                if "eps" not in c and "g" in c:  # format 4: eps derived from g and the law
+                    if last_collision is None:
+                        snap0 = snapshots[0][2] if snapshots else None
+                        last_collision = np.where(snap0["n_coll"] > 0, snap0["t_ref"], np.nan) \
+                            if snap0 is not None else np.full(run["start"]["config"]["n"], np.nan)
+                    c["eps"] = restitution(run["start"]["config"]["restitution"], c["t"],
+                                           c["i"], c["j"], c["g"], last_collision)
+                if "g" in c:
+                    losses += float(np.sum(0.25 * (1 - c["eps"] ** 2) * c["g"] ** 2))
+                else:
+                    compact = True  # t and g only from a replay of the log
             elif channel.topic == "/snapshots":
                 head, c = decode_columns(json.loads(schema.data), message.data)
                 # Layout 3 writes a snapshot in pieces of consecutive disks, in order.
@@ -97,6 +135,7 @@ def main(path):
                     snapshots.append((head["time"], head["collisions"], cols))
     first = first or 0
     config = run["start"]["config"]
+    config.setdefault("record", {})
     n, mass = config["n"], config["mass"]
     print(f"{path}: N = {n}, law = {config['restitution']}")
     span = f"run indices {first}..{first + collisions}, " if first else ""
@@ -114,12 +153,17 @@ def main(path):
         print(f"  NOT COMPLETE: read up to the damage ({damage})")
     elif end is None:
         print("  NOT COMPLETE: no /run end message (the run did not finish)")
+    elif config["record"].get("collisions") == "off":
+        print("  no collision records (record.collisions = off): samples and snapshots only")
     elif end["collisions"] != first + collisions:
         problems.append(f"end message says {end['collisions']} collisions, "
                         f"log holds {first + collisions}")
     # The losses of all the records read are the energy drop between the first sample
     # and one taken after the last of them (a cut log's last records may postdate it).
-    if energy[-1]["collisions"] == first + collisions and energy[0]["collisions"] == first:
+    if compact:
+        print("  compact records (record.collisions = compact): their t and g come from a "
+              "replay (granlog replay, or the granlog package); energy check skipped")
+    elif energy[-1]["collisions"] == first + collisions and energy[0]["collisions"] == first:
         drop = energy[0]["kinetic_energy"] - energy[-1]["kinetic_energy"]
         if abs(drop - mass * losses) > 1e-9 * max(abs(drop), 1.0):
             problems.append(f"energy drop {drop} but the collision records lose {mass * losses}")

@@ -242,6 +242,7 @@ pub fn log_stats(
     // T from the records: the kinetic energy of the last energy sample reached (by its
     // collision count), less the losses of the records since. Re-anchored at every
     // sample, the sum never loses the precision of a gas cooled by many decades.
+    let mut resolver: Option<crate::analysis::records::Resolver> = None;
     let mut anchors: std::collections::VecDeque<(u64, f64)> = Default::default();
     let mut anchor: Option<f64> = None;
     let mut lost = 0.0;
@@ -273,6 +274,9 @@ pub fn log_stats(
                     .as_ref()
                     .ok_or_else(|| bad("snapshot before /run start".into()))?;
                 let snap = msg.snapshot().map_err(bad)?;
+                if resolver.is_none() {
+                    resolver = Some(crate::analysis::records::Resolver::new(c, &snap));
+                }
                 let n = c.n as f64;
                 let cpp = 2.0 * snap.collisions as f64 / n;
                 snapshot_cpp.push(cpp);
@@ -293,7 +297,13 @@ pub fn log_stats(
                 if anchors.is_empty() && anchor.is_none() {
                     return Err(bad("collisions before the first energy sample".into()));
                 }
-                let batch = msg.collisions().map_err(bad)?;
+                let mut batch = msg.collisions().map_err(bad)?;
+                let resolver = resolver
+                    .as_mut()
+                    .ok_or_else(|| bad("collisions before the first snapshot".into()))?;
+                resolver
+                    .resolve(&mut batch)
+                    .map_err(|m| bad(format!("the log does not replay: {m}")))?;
                 let bins = bins.as_mut().expect("set with the config");
                 let n = c.n as f64;
                 let g_star = match c.restitution {

@@ -49,13 +49,31 @@ pub fn record(path: &std::path::Path, config: &Config) -> Collector {
     c
 }
 
-/// Every collision record of the log at `path`, in order.
+/// Every collision record of the log at `path`, in order, with what the log does not
+/// store derived (ε; at the compact level t and g, from a replay).
 pub fn records(path: &std::path::Path) -> Vec<granlog::log::CollisionRecord> {
+    use granlog::log::Topic;
     let mut out = Vec::new();
+    let mut config = None;
+    let mut resolver = None;
     granlog::log::read_log(path, |m| {
-        if m.topic == granlog::log::Topic::Collisions {
-            let b = m.collisions().unwrap();
-            out.extend((0..b.len()).map(|k| b.get(k)));
+        match m.topic {
+            Topic::Run => {
+                if let Some(c) = granlog::analysis::replay::start_config(path, m)? {
+                    config = Some(c);
+                }
+            }
+            Topic::Snapshots if resolver.is_none() => {
+                let s = m.snapshot().unwrap();
+                let c = config.as_ref().unwrap();
+                resolver = Some(granlog::analysis::records::Resolver::new(c, &s));
+            }
+            Topic::Collisions => {
+                let mut b = m.collisions().unwrap();
+                resolver.as_mut().unwrap().resolve(&mut b).unwrap();
+                out.extend((0..b.len()).map(|k| b.get(k)));
+            }
+            _ => {}
         }
         Ok(granlog::log::Flow::Continue)
     })
@@ -79,6 +97,7 @@ pub fn small(n: u64, eta: f64, law: Law, cpp: f64, seed: u64) -> Config {
             samples_per_decade: Some(10),
             log_t_min: 0.01,
             snapshot_every_cpp: Some(cpp / 4.0),
+            collisions: Default::default(),
         },
         ..Config::default()
     }

@@ -14,6 +14,8 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use granlog::analysis::export::{for_each_frame, Frames};
+use granlog::analysis::records::Resolver;
+use granlog::config::CollisionLevel;
 use granlog::analysis::stats::{log_stats, StatsOptions};
 use granlog::log::{read_log, Flow, Snapshot, Topic};
 use granlog::Error;
@@ -23,7 +25,7 @@ use granlog::Error;
 fn py_err(e: Error) -> PyErr {
     match e {
         Error::Io { .. } => PyOSError::new_err(e.to_string()),
-        e => PyValueError::new_err(e.to_string()),
+        e => LogError::new_err(e.to_string()),
     }
 }
 
@@ -115,6 +117,16 @@ fn read_summary<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDi
     Ok(d)
 }
 
+/// What the reading thread hands the decoding thread.
+enum Raw {
+    /// The run's config, from the start message.
+    Config(Box<granlog::config::Config>),
+    /// The log's first snapshot, where the records' derived columns start from.
+    First(Box<granlog::log::Snapshot>),
+    /// A `/collisions` message.
+    Batch(Vec<u8>),
+}
+
 /// Columns of collision records gathered for Python: the run indices and the records.
 struct Columns {
     index: Vec<u64>,
@@ -162,24 +174,43 @@ impl CollisionPieces {
         let size = size.max(1);
         // Two stages on two threads: the reader (CRCs, decompression, the log's own
         // checks) hands the raw batches on; the decoder unshuffles them into pieces.
-        let (raw_tx, raw_rx) = sync_channel::<Vec<u8>>(64);
+        let (raw_tx, raw_rx) = sync_channel::<Raw>(64);
         let reader_path = path.clone();
         let reader = std::thread::spawn(move || {
+            // Batches before the window can be skipped only when a record's ε follows
+            // from its own g (no TC model) and the log stores its times (not compact).
+            let mut skip_early = false;
+            let mut started = false;
             read_log(&reader_path, |m| {
-                if m.topic != Topic::Collisions {
-                    return Ok(Flow::Continue);
-                }
-                // Batches wholly before the window are not even copied (a look at their
-                // times costs as much as a decoding: only when the window has a start).
-                if t0 > f64::NEG_INFINITY {
-                    let head = granlog::log::CollisionBatch::peek(m.data)
-                        .map_err(|e| Error::bad_log(&reader_path, e))?;
-                    if head.span.is_some_and(|(_, last)| last < t0) {
-                        return Ok(Flow::Continue);
+                let bad = |e| Error::bad_log(&reader_path, e);
+                let sent = match m.topic {
+                    Topic::Run => match granlog::analysis::replay::start_config(&reader_path, m)? {
+                        Some(c) => {
+                            skip_early = c.restitution.tc().is_none()
+                                && c.record.collisions == CollisionLevel::Full;
+                            raw_tx.send(Raw::Config(Box::new(c)))
+                        }
+                        None => Ok(()),
+                    },
+                    Topic::Snapshots if !started => {
+                        started = true;
+                        raw_tx.send(Raw::First(Box::new(m.snapshot().map_err(bad)?)))
                     }
-                }
+                    Topic::Collisions => {
+                        // Batches wholly before the window are not even copied (only when
+                        // the window has a start).
+                        if skip_early && t0 > f64::NEG_INFINITY {
+                            let head = granlog::log::CollisionBatch::peek(m.data).map_err(bad)?;
+                            if head.span.is_some_and(|(_, last)| last < t0) {
+                                return Ok(Flow::Continue);
+                            }
+                        }
+                        raw_tx.send(Raw::Batch(m.data.to_vec()))
+                    }
+                    _ => Ok(()),
+                };
                 // The decoder hung up (past the window, or Python let go): stop.
-                Ok(match raw_tx.send(m.data.to_vec()) {
+                Ok(match sent {
                     Ok(()) => Flow::Continue,
                     Err(_) => Flow::Stop,
                 })
@@ -191,25 +222,47 @@ impl CollisionPieces {
             let mut decoded = || -> Result<(), Error> {
                 let mut b = granlog::log::CollisionBatch::default();
                 let bad = |e| Error::bad_log(&path, e);
-                for data in raw_rx.iter() {
-                    let head = granlog::log::CollisionBatch::peek(&data).map_err(bad)?;
-                    let whole = head.span.is_some_and(|(a, z)| a >= t0 && z <= t1);
-                    if whole {
-                        // The whole batch in the window: decoded straight onto the piece.
-                        let (first, n) =
-                            granlog::log::CollisionBatch::decode_append(&data, &mut piece.batch)
-                                .map_err(bad)?;
-                        piece.index.extend(first..first + n as u64);
+                let mut config = None;
+                let mut resolver: Option<Resolver> = None;
+                for raw in raw_rx.iter() {
+                    let data = match raw {
+                        Raw::Config(c) => {
+                            config = Some(*c);
+                            continue;
+                        }
+                        Raw::First(snap) => {
+                            if let Some(c) = &config {
+                                resolver = Some(Resolver::new(c, &snap));
+                            }
+                            continue;
+                        }
+                        Raw::Batch(data) => data,
+                    };
+                    b.clear(0);
+                    b.first_index = granlog::log::CollisionBatch::decode_append(&data, &mut b)
+                        .map_err(bad)?
+                        .0;
+                    resolver
+                        .as_mut()
+                        .ok_or_else(|| bad("collision records before the first snapshot".into()))?
+                        .resolve(&mut b)
+                        .map_err(|m| bad(format!("the log does not replay: {m}")))?;
+                    let n = b.len();
+                    if n == 0 {
+                        continue;
+                    }
+                    let (first, last) = (b.t[0], b.t[n - 1]);
+                    if first >= t0 && last <= t1 {
+                        // The whole batch in the window.
+                        piece.index.extend(b.first_index..b.first_index + n as u64);
+                        let p = &mut piece.batch;
+                        p.t.extend_from_slice(&b.t);
+                        p.i.extend_from_slice(&b.i);
+                        p.j.extend_from_slice(&b.j);
+                        p.g.extend_from_slice(&b.g);
+                        p.eps.extend_from_slice(&b.eps);
                     } else {
-                        b.t.clear();
-                        b.i.clear();
-                        b.j.clear();
-                        b.g.clear();
-                        b.eps.clear();
-                        b.first_index = granlog::log::CollisionBatch::decode_append(&data, &mut b)
-                            .map_err(bad)?
-                            .0;
-                        for k in 0..b.len() {
+                        for k in 0..n {
                             let t = b.t[k];
                             if t > t1 {
                                 return Ok(());
@@ -332,8 +385,16 @@ fn stats(
     Ok(serde_json::to_string(&s).expect("stats serialise"))
 }
 
+pyo3::create_exception!(
+    _granlog,
+    LogError,
+    PyValueError,
+    "A file that is not a readable granlog log, or a request it cannot answer (one line)."
+);
+
 #[pymodule]
 fn _granlog(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("LogError", m.py().get_type::<LogError>())?;
     m.add_function(wrap_pyfunction!(read_summary, m)?)?;
     m.add_function(wrap_pyfunction!(snapshot, m)?)?;
     m.add_function(wrap_pyfunction!(state_at, m)?)?;

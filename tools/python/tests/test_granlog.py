@@ -80,8 +80,31 @@ k = granlog.open(cut)
 assert k.status["status"] == "not finalized" and not k.status["complete"], k.status
 assert 0 < len(k.collisions()["t"]) < 60000
 
-# Errors are granlog's one-line messages.
-for bad, kind in [(f"{work}/none.mcap", OSError), (f"{work}/py.csv", ValueError)]:
+# The recording levels: a compact log gives the same records (t and g from its replay,
+# eps derived in both); a log without collisions says so, and still has its samples.
+assert log.recording == "full"
+for level in ("compact", "off"):
+    run("run", "--n", "3000", "--until-cpp", "40", "--snapshot-every-cpp", "10",
+        "--record-collisions", level, "--out", f"{work}/py-{level}.mcap", "--force", "-q")
+cl = granlog.open(f"{work}/py-compact.mcap")
+assert cl.recording == "compact" and cl.status["complete"]
+cc = cl.collisions()
+for key in ("index", "i", "j"):
+    assert np.array_equal(cc[key], c[key]), key
+for key in ("t", "g", "eps"):
+    assert np.array_equal(bits(cc[key]), bits(c[key])), key
+wc = cl.collisions(t0=20.0, t1=30.0)
+assert np.array_equal(wc["index"], w["index"]) and np.array_equal(bits(wc["t"]), bits(w["t"]))
+off = granlog.open(f"{work}/py-off.mcap")
+assert off.recording == "off" and off.status["complete"] and len(off.energy) == len(log.energy)
+try:
+    off.collisions()
+    raise AssertionError("collisions of a log without them")
+except granlog.LogError as e:
+    assert "records no collisions" in str(e), e
+
+# Errors are granlog's one-line messages; a file that is no log raises granlog.LogError.
+for bad, kind in [(f"{work}/none.mcap", OSError), (f"{work}/py.csv", granlog.LogError)]:
     try:
         granlog.open(bad)
         raise AssertionError(f"{bad} opened")

@@ -12,7 +12,8 @@
 
 Everything is done by the granlog library (the Rust code of the `granlog` command):
 reading and checking the log, decoding its binary columns, exact replay, statistics.
-Errors are granlog's one-line messages, as ValueError (OSError for I/O).
+Errors are granlog's one-line messages, as granlog.LogError (a ValueError; OSError for
+I/O).
 """
 
 import json
@@ -26,7 +27,8 @@ import pandas as pd
 from . import _granlog
 
 __version__ = _granlog.VERSION
-__all__ = ["open", "Log", "State"]
+LogError = _granlog.LogError
+__all__ = ["open", "Log", "State", "LogError"]
 
 PathType = Union[str, PathLike]
 
@@ -132,13 +134,23 @@ class Log:
             }
         )
         self.snapshots = _Snapshots(self.path, s["snapshots"])
+        # What the log records of each collision: "full" (t, i, j, g), "compact" (i, j;
+        # t and g rebuilt by a replay of the log, which reading them does), "off" (none).
+        self.recording: str = self.config.get("record", {}).get("collisions", "full")
 
     def iter_collisions(
         self, t0: float = -np.inf, t1: float = np.inf, piece: int = 1 << 16
     ) -> Iterator[Dict[str, np.ndarray]]:
         """The collision records with t0 <= t <= t1 in run order, as dicts of numpy arrays
         (`index` the run index, `t`, `i`, `j`, `g`, `eps`) of about `piece` records each;
-        the log is read ahead on a thread of its own, at most two pieces ahead."""
+        the log is read ahead on a thread of its own, at most two pieces ahead. ε is
+        derived from g and the law (not stored from format 4 on); a compact log's t and g
+        come from a replay of it, from its start up to t1."""
+        if self.recording == "off":
+            raise LogError(
+                f"{self.path}: this log records no collisions (record.collisions = off): "
+                "only its energy samples and snapshots can be read"
+            )
         return iter(_granlog.CollisionPieces(self.path, float(t0), float(t1), int(piece)))
 
     def collisions(self, t0: float = -np.inf, t1: float = np.inf) -> Dict[str, np.ndarray]:
