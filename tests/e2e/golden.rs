@@ -43,6 +43,8 @@ fn a_format_2_log_reads_as_the_same_recording() {
             "start.version",
             "start.format_version",
             "start.units",
+            // Absent before format 4, where every log was recorded in full.
+            "start.config.record.collisions",
             "log_time",
             "publish_time",
         ]
