@@ -60,3 +60,32 @@ fn a_format_2_log_reads_as_the_same_recording() {
     let summary = granlog::log::read_log(&old, |_| Ok(granlog::log::Flow::Continue)).unwrap();
     assert!(summary.complete() && summary.snapshots == 5, "{summary:?}");
 }
+
+/// Logs of format version 3 (ε stored, log_time in nanoseconds) are still read: the
+/// golden log as version 3 wrote it, its stored ε equal to the ε derived from the new one, holds the same records, samples and snapshots as a fresh
+/// recording.
+#[test]
+fn a_format_3_log_reads_as_the_same_recording() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests");
+    let options = DiffOptions {
+        ignore: [
+            "start.version",
+            "start.format_version",
+            "start.units",
+            // Absent before format 4, where every log was recorded in full.
+            "start.config.record.collisions",
+            "log_time",
+            "publish_time",
+        ]
+        .into_iter()
+        .map(String::from)
+        .collect(),
+        ..DiffOptions::default()
+    };
+    let old = root.join("fixtures/format-v3.mcap");
+    let report = diff_logs(&old, &root.join("golden/golden.mcap"), &options).unwrap();
+    assert!(report.equal(), "{report:#?}");
+    assert_eq!(report.collisions.0, 3000);
+    let summary = granlog::log::read_log(&old, |_| Ok(granlog::log::Flow::Continue)).unwrap();
+    assert!(summary.complete() && summary.snapshots == 5, "{summary:?}");
+}
