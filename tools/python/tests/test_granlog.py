@@ -103,6 +103,26 @@ try:
 except granlog.LogError as e:
     assert "records no collisions" in str(e), e
 
+# The mcap package's own hook: with granlog's DecoderFactory, iter_decoded_messages()
+# decodes every channel; the stored columns are what the package reads.
+from mcap.reader import make_reader  # noqa: E402
+from granlog.decoder import DecoderFactory  # noqa: E402
+
+for path, ref, stored in [(log_path, c, ("t", "i", "j", "g")), (f"{work}/py-compact.mcap", cc, ("i", "j"))]:
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        seen = {}
+        for _, channel, _, decoded in reader.iter_decoded_messages(log_time_order=False):
+            seen.setdefault(channel.topic, []).append(decoded)
+    batches = seen["/collisions"]
+    assert all("eps" not in b.columns for b in batches)
+    for key in stored:
+        got = np.concatenate([b.columns[key] for b in batches])
+        assert np.array_equal(got.view(np.uint8), np.asarray(ref[key]).view(np.uint8)), (path, key)
+    assert [b.header["first_index"] for b in batches][0] == 0
+    assert seen["/run"][0]["type"] == "start" and len(seen["/energy"]) == len(log.energy)
+    assert sum(len(p) for p in seen["/snapshots"]) == 3000 * len(log.snapshots)
+
 # Errors are granlog's one-line messages; a file that is no log raises granlog.LogError.
 for bad, kind in [(f"{work}/none.mcap", OSError), (f"{work}/py.csv", granlog.LogError)]:
     try:
