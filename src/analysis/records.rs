@@ -56,14 +56,25 @@ impl Resolver {
     /// stores them). The batch's records must be the next ones after what this resolver
     /// has seen.
     pub fn resolve(&mut self, batch: &mut CollisionBatch) -> Result<(), Mismatch> {
+        self.resolve_from(batch, 0)
+    }
+
+    /// [`Resolver::resolve`] for the records `from..` of `batch` only, those before
+    /// being resolved already (for a reader that gathers many batches into one set of
+    /// columns: it decodes each onto the end and resolves what it added).
+    pub fn resolve_from(
+        &mut self,
+        batch: &mut CollisionBatch,
+        from: usize,
+    ) -> Result<(), Mismatch> {
         if batch.resolved() {
             // Still keep the TC clock.
-            self.note_times(batch, 0);
+            self.note_times(batch, from);
             return Ok(());
         }
         match batch.columns {
-            Columns::Full => self.derive_eps(batch),
-            Columns::Compact => self.replay(batch),
+            Columns::Full => self.derive_eps(batch, from),
+            Columns::Compact => self.replay(batch, from),
         }
     }
 
@@ -81,15 +92,17 @@ impl Resolver {
     }
 
     /// ε of full records: the law of g, the TC model from the disks' previous records.
-    fn derive_eps(&mut self, batch: &mut CollisionBatch) -> Result<(), Mismatch> {
+    fn derive_eps(&mut self, batch: &mut CollisionBatch, from: usize) -> Result<(), Mismatch> {
         let n = batch.len();
-        batch.eps.clear();
-        batch.eps.reserve(n);
+        batch.eps.truncate(from);
+        batch.eps.reserve(n - from);
         if self.last.is_empty() {
-            batch.eps.extend(batch.g.iter().map(|&g| self.law.eps(g)));
+            batch
+                .eps
+                .extend(batch.g[from..].iter().map(|&g| self.law.eps(g)));
             return Ok(());
         }
-        for k in 0..n {
+        for k in from..n {
             let (i, j, t) = (batch.i[k], batch.j[k], batch.t[k]);
             if i >= self.n || j >= self.n {
                 return Err(Mismatch {
@@ -110,7 +123,7 @@ impl Resolver {
     }
 
     /// t, g and ε of compact records, from the replay.
-    fn replay(&mut self, batch: &mut CollisionBatch) -> Result<(), Mismatch> {
+    fn replay(&mut self, batch: &mut CollisionBatch, from: usize) -> Result<(), Mismatch> {
         let Some(r) = self.replayer.as_mut() else {
             return Err(Mismatch {
                 what: format!("collision batch at record {}", batch.first_index),
@@ -118,17 +131,17 @@ impl Resolver {
             });
         };
         let n = batch.len();
-        batch.t.clear();
-        batch.g.clear();
-        batch.eps.clear();
-        for k in 0..n {
+        batch.t.truncate(from);
+        batch.g.truncate(from);
+        batch.eps.truncate(from);
+        for k in from..n {
             let rec = r.apply_compact(batch.i[k], batch.j[k], batch.t_corr[k])?;
             batch.t.push(rec.t);
             batch.g.push(rec.g);
             batch.eps.push(rec.eps);
         }
         if let (Some((first, last)), Some(&a), Some(&z)) =
-            (batch.span, batch.t.first(), batch.t.last())
+            (batch.span, batch.t.get(from), batch.t.last())
         {
             if a.to_bits() != first.to_bits() || z.to_bits() != last.to_bits() {
                 return Err(Mismatch {

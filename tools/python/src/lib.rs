@@ -15,8 +15,9 @@ use pyo3::types::PyDict;
 
 use granlog::analysis::export::{for_each_frame, Frames};
 use granlog::analysis::records::Resolver;
-use granlog::config::CollisionLevel;
 use granlog::analysis::stats::{log_stats, StatsOptions};
+use granlog::config::CollisionLevel;
+use granlog::log::collisions::Columns as Kind;
 use granlog::log::{read_log, Flow, Snapshot, Topic};
 use granlog::Error;
 
@@ -238,31 +239,45 @@ impl CollisionPieces {
                         }
                         Raw::Batch(data) => data,
                     };
-                    b.clear(0);
-                    b.first_index = granlog::log::CollisionBatch::decode_append(&data, &mut b)
-                        .map_err(bad)?
-                        .0;
-                    resolver
+                    let resolver = resolver
                         .as_mut()
-                        .ok_or_else(|| bad("collision records before the first snapshot".into()))?
-                        .resolve(&mut b)
-                        .map_err(|m| bad(format!("the log does not replay: {m}")))?;
-                    let n = b.len();
-                    if n == 0 {
-                        continue;
-                    }
-                    let (first, last) = (b.t[0], b.t[n - 1]);
-                    if first >= t0 && last <= t1 {
-                        // The whole batch in the window.
-                        piece.index.extend(b.first_index..b.first_index + n as u64);
-                        let p = &mut piece.batch;
-                        p.t.extend_from_slice(&b.t);
-                        p.i.extend_from_slice(&b.i);
-                        p.j.extend_from_slice(&b.j);
-                        p.g.extend_from_slice(&b.g);
-                        p.eps.extend_from_slice(&b.eps);
+                        .ok_or_else(|| bad("collision records before the first snapshot".into()))?;
+                    let replayed = |m: granlog::analysis::replay::Mismatch| {
+                        bad(format!("the log does not replay: {m}"))
+                    };
+                    let head = granlog::log::CollisionBatch::peek(&data).map_err(bad)?;
+                    let whole = head.span.is_some_and(|(a, z)| a >= t0 && z <= t1);
+                    if whole && head.columns == Kind::Full {
+                        // The whole batch in the window: decoded straight onto the piece,
+                        // its derived column filled in there.
+                        let from = piece.batch.len();
+                        let (first, n) =
+                            granlog::log::CollisionBatch::decode_append(&data, &mut piece.batch)
+                                .map_err(bad)?;
+                        resolver
+                            .resolve_from(&mut piece.batch, from)
+                            .map_err(replayed)?;
+                        piece.index.extend(first..first + n as u64);
                     } else {
-                        for k in 0..n {
+                        b.clear(0);
+                        b.first_index = granlog::log::CollisionBatch::decode_append(&data, &mut b)
+                            .map_err(bad)?
+                            .0;
+                        resolver.resolve(&mut b).map_err(replayed)?;
+                        let n = b.len();
+                        let mut k = 0;
+                        if whole {
+                            // A compact batch wholly in the window, replayed.
+                            piece.index.extend(b.first_index..b.first_index + n as u64);
+                            let p = &mut piece.batch;
+                            p.t.extend_from_slice(&b.t);
+                            p.i.extend_from_slice(&b.i);
+                            p.j.extend_from_slice(&b.j);
+                            p.g.extend_from_slice(&b.g);
+                            p.eps.extend_from_slice(&b.eps);
+                            k = n;
+                        }
+                        for k in k..n {
                             let t = b.t[k];
                             if t > t1 {
                                 return Ok(());
