@@ -214,4 +214,52 @@ fn the_foxglove_companion_holds_scenes_energy_and_rates() {
         counts["/collisions"] > 3 && counts["/log"] >= 1,
         "{counts:?}"
     );
+    // A resumed log's companion plots the samples' own kinetic energy and dissipation
+    // (which include what was dissipated before it), not values derived from T0.
+    ok(
+        &dir,
+        &[
+            "run",
+            "--resume",
+            "a.mcap",
+            "--until-cpp",
+            "30",
+            "--out",
+            "b.mcap",
+            "-q",
+        ],
+    );
+    ok(
+        &dir,
+        &[
+            "export", "b.mcap", "--format", "foxglove", "--out", "g.mcap",
+        ],
+    );
+    let recorded: Vec<(f64, f64)> = {
+        let mut v = Vec::new();
+        granlog::log::read_log(&dir.join("b.mcap"), |m| {
+            if m.topic == granlog::log::Topic::Energy {
+                let s = m.energy().unwrap();
+                v.push((s.kinetic_energy, s.dissipated));
+            }
+            Ok(granlog::log::Flow::Continue)
+        })
+        .unwrap();
+        v
+    };
+    let bytes = std::fs::read(dir.join("g.mcap")).unwrap();
+    let plotted: Vec<(f64, f64)> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic == "/energy")
+        .map(|m| {
+            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            (
+                v["kinetic_energy"].as_f64().unwrap(),
+                v["dissipated"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(plotted, recorded);
+    assert!(recorded[0].1 > 0.0);
 }

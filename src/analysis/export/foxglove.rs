@@ -156,8 +156,8 @@ pub fn write_companion<W: Write + Seek>(path: &Path, frames: &Frames, out: W) ->
             p.t,
             "/energy",
             json!({"t": p.t, "T": p.temperature,
-            "kinetic_energy": p.temperature * stats.config.n as f64, "cpp": p.cpp,
-            "dissipated": stats.config.n as f64 * (stats.config.t0 - p.temperature),
+            "kinetic_energy": p.kinetic_energy, "cpp": p.cpp,
+            "dissipated": p.dissipated,
             "haff": p.haff, "ode": p.ode}),
         ));
     }

@@ -55,6 +55,11 @@ pub struct TemperaturePoint {
     pub cpp: f64,
     /// Measured T (from `/energy`).
     pub temperature: f64,
+    /// The sample's kinetic energy, as recorded.
+    pub kinetic_energy: f64,
+    /// The sample's energy dissipated since the run's start, as recorded (a resumed
+    /// log's include what was dissipated before it).
+    pub dissipated: f64,
     /// Haff's law with the law's ε (ε* for the step law); `None` for elastic disks.
     pub haff: Option<f64>,
     /// The step-law ODE, integrated; step law only.
@@ -387,6 +392,8 @@ pub fn log_stats(
             t: s.t,
             cpp: s.collisions_per_particle,
             temperature: s.temperature,
+            kinetic_energy: s.kinetic_energy,
+            dissipated: s.dissipated,
             haff: haff_rate.map(|r| theory::haff_temperature(config.t0, r, s.t)),
             ode: ode.as_ref().map(|o| o[k] * config.t0),
             late_time: step_law
