@@ -14,9 +14,11 @@
 use std::path::Path;
 
 use crate::analysis::verify::Verifier;
+use crate::config::CollisionLevel;
 use crate::error::{Error, Result};
 use crate::log::writer::{LogCopy, MAX_UNCLOSED_COLLISIONS};
 use crate::log::{read_log, CollisionBatch, Flow, LogMessage, Topic};
+use crate::run::observer::EnergySample;
 use crate::run::observer::{Recovered, RunEnd, StopReason};
 
 /// What [`recover`] did.
@@ -91,6 +93,18 @@ impl RecoverReport {
 /// it. A log that is complete and verifies is left alone ([`Recovery::AlreadyComplete`]).
 pub fn recover(input: &Path, output: &Path, force: bool) -> Result<Recovery> {
     crate::log::refuse_same_file(input, output, "the recovered log")?;
+    // A log without collision records has nothing to replay: its samples and snapshots
+    // are kept as they are ([`recover_without_records`]).
+    let head = read_log(input, |m| {
+        Ok(if m.topic == Topic::Run {
+            Flow::Stop
+        } else {
+            Flow::Continue
+        })
+    })?;
+    if head.level() == CollisionLevel::Off {
+        return recover_without_records(input, output, force);
+    }
     // A first pass decides what to keep, before any file is made.
     let mut v = Verifier::new(input);
     let summary = read_log(input, |m| v.message(m))?;
@@ -243,6 +257,109 @@ pub fn recover(input: &Path, output: &Path, force: bool) -> Result<Recovery> {
         damage: summary.damage.clone().unwrap_or_default(),
         mismatch: verification.mismatch.as_ref().map(|m| m.to_string()),
         end_written: end.is_some(),
+    }))
+}
+
+/// [`recover`] of a log recorded with `record.collisions = off`: no replay can check it,
+/// so its readable part is kept as it is — the start message, every energy sample and
+/// every whole snapshot up to the damage that has a sample of its own collision count
+/// (so that the copy resumes) — and
+/// the end message is the last sample's: its time, collision count, temperature and
+/// energy dissipated.
+fn recover_without_records(input: &Path, output: &Path, force: bool) -> Result<Recovery> {
+    let bad = |m: String| Error::bad_log(input, m);
+    let mut last_sample: Option<EnergySample> = None;
+    // Collision counts of the samples: a snapshot is kept with a sample of its own count
+    // (the energy dissipated up to it, which a resumed run continues from).
+    let mut sampled = std::collections::BTreeSet::new();
+    let summary = read_log(input, |m| {
+        if m.topic == Topic::Energy {
+            let s = m.energy().map_err(bad)?;
+            sampled.insert(s.collisions);
+            last_sample = Some(s);
+        }
+        Ok(Flow::Continue)
+    })?;
+    if summary.complete() {
+        return Ok(Recovery::AlreadyComplete);
+    }
+    let last = last_sample.ok_or_else(|| bad("no energy sample: nothing to recover".into()))?;
+    let mut copy = LogCopy::create(output, force)?;
+    if !summary.metadata.is_empty() {
+        copy.metadata(summary.metadata.clone())?;
+    }
+    let (mut samples, mut snapshots) = (0u64, 0u64);
+    read_log(input, |m| {
+        match m.topic {
+            Topic::Run => {
+                let v = m.run().map_err(bad)?;
+                if v.get("type").and_then(|t| t.as_str()) == Some("start") {
+                    copy.message(m)?;
+                }
+            }
+            Topic::Energy => {
+                copy.message(m)?;
+                samples += 1;
+            }
+            Topic::Snapshots => {
+                let s = m.snapshot().map_err(bad)?;
+                if s.collisions <= last.collisions
+                    && s.time <= last.t
+                    && sampled.contains(&s.collisions)
+                {
+                    copy.snapshot(&s, m.log_time)?;
+                    snapshots += 1;
+                }
+            }
+            Topic::Log => {
+                let v: serde_json::Value =
+                    serde_json::from_slice(m.data).map_err(|e| bad(e.to_string()))?;
+                if v.get("t")
+                    .and_then(serde_json::Value::as_f64)
+                    .is_some_and(|t| t <= last.t)
+                {
+                    copy.message(m)?;
+                }
+            }
+            Topic::Collisions => {
+                return Err(bad(
+                    "collision records in a log recorded without them".into()
+                ));
+            }
+        }
+        Ok(Flow::Continue)
+    })?;
+    let end = RunEnd {
+        stop_reason: StopReason::Recovered,
+        t: last.t,
+        collisions: last.collisions,
+        events: 0,
+        cell_crossings: 0,
+        invalidated: 0,
+        temperature: last.temperature,
+        dissipated: last.dissipated,
+        snapshots,
+        samples,
+        signal: None,
+        checks: None,
+        recovered: Some(Recovered {
+            from: input.display().to_string(),
+            damage: summary.damage.clone().unwrap_or_default(),
+        }),
+    };
+    copy.finish(Some(&end))?;
+    Ok(Recovery::Recovered(RecoverReport {
+        collisions: 0,
+        first_collision: last.collisions,
+        readable_collisions: 0,
+        snapshots,
+        samples,
+        samples_dropped: 0,
+        snapshots_dropped: summary.snapshots - snapshots,
+        last_time: last.t,
+        damage: summary.damage.clone().unwrap_or_default(),
+        mismatch: None,
+        end_written: true,
     }))
 }
 

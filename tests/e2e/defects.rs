@@ -565,8 +565,12 @@ fn second_trial_of_the_readme() {
     );
     let bytes = std::fs::read(dir.join("a.mcap")).unwrap();
     std::fs::write(dir.join("cut.mcap"), &bytes[..bytes.len() / 2]).unwrap();
-    let verified = run(&["replay", "cut.mcap", "--verify"]);
+    // (A third trial: what a cut log holds verifies, but the log is not whole: exit 1.)
+    let o = granlog(&["replay", "cut.mcap", "--verify"], &dir);
+    assert_eq!(o.status.code(), Some(1));
+    let verified = String::from_utf8_lossy(&o.stdout).into_owned();
     assert!(!verified.contains("the end message"), "{verified}");
+    assert!(verified.contains("NOT COMPLETE"), "{verified}");
     let o = granlog(&["diff", "a.mcap", "cut.mcap"], &dir);
     assert_refused(&o, "diff of a cut log");
     assert!(stderr(&o).contains("granlog recover"), "{}", stderr(&o));

@@ -119,9 +119,13 @@ fn a_compact_log_answers_as_the_full_one_at_a_third_of_the_size() {
     );
     assert_eq!(d.status.code(), Some(0), "{}", stdout(&d));
 
-    // A compact log cut short recovers to a clean prefix that verifies.
+    // A compact log cut short: what it holds verifies, the log does not (exit 1); it
+    // recovers to a clean prefix that verifies.
     let bytes = std::fs::read(dir.join("compact.mcap")).unwrap();
     std::fs::write(dir.join("cut.mcap"), &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let v = granlog(&["replay", "--verify", "cut.mcap"], &dir);
+    assert_eq!(v.status.code(), Some(1), "{}", stdout(&v));
+    assert!(stdout(&v).contains("NOT COMPLETE"), "{}", stdout(&v));
     let r = granlog(&["recover", "cut.mcap", "rec.mcap"], &dir);
     assert!(r.status.success(), "{}", stderr(&r));
     let v = granlog(&["replay", "--verify", "rec.mcap"], &dir);
@@ -156,6 +160,39 @@ fn a_log_without_collisions_says_what_it_lacks() {
         text.contains("complete") && text.contains("collisions not recorded"),
         "{text}"
     );
+
+    assert!(
+        text.contains("collisions   not recorded (record.collisions = off); the run made 4500"),
+        "{text}"
+    );
+    let json = granlog(&["stats", "off.mcap", "--json"], &dir);
+    let v: serde_json::Value = serde_json::from_slice(&json.stdout).unwrap();
+    assert!(v["impact_speeds"].is_null() && v["collisions"].as_array().unwrap().is_empty());
+
+    // A cut log without records recovers to its samples and snapshots, and resumes.
+    let bytes = std::fs::read(dir.join("off.mcap")).unwrap();
+    std::fs::write(dir.join("off-cut.mcap"), &bytes[..bytes.len() * 3 / 4]).unwrap();
+    let r = granlog(&["recover", "off-cut.mcap", "off-rec.mcap"], &dir);
+    assert!(r.status.success(), "{}", stderr(&r));
+    let info = stdout(&granlog(&["info", "off-rec.mcap"], &dir));
+    assert!(
+        info.contains("complete (finalized; run ended: recovered)"),
+        "{info}"
+    );
+    let o = granlog(
+        &[
+            "run",
+            "--resume",
+            "off-rec.mcap",
+            "--until-cpp",
+            "40",
+            "--out",
+            "off-rec-more.mcap",
+            "-q",
+        ],
+        &dir,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
 
     let v = granlog(&["replay", "--verify", "off.mcap"], &dir);
     assert_refused(&v, "verify of an off log");

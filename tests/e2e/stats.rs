@@ -38,7 +38,7 @@ fn elastic_gas_matches_enskog_rate_pressure_and_impact_speeds() {
         (pressure / s.eos_elastic - 1.0).abs() < 0.03,
         "P/(nT) = {pressure}"
     );
-    let imp = &s.impact_speeds;
+    let imp = s.impact_speeds.as_ref().unwrap();
     let du = imp.u[1] - imp.u[0];
     let mean: f64 = imp
         .u
@@ -79,7 +79,7 @@ fn temperature_from_records_and_theory_columns() {
     assert!((last_bin.temperature_end / last_sample.temperature - 1.0).abs() < 1e-9);
     let total: u64 = s.collisions.iter().map(|b| b.collisions).sum();
     assert_eq!(total, s.records);
-    assert!(s.impact_speeds.below_g_star.unwrap() > 0.0);
+    assert!(s.impact_speeds.as_ref().unwrap().below_g_star.unwrap() > 0.0);
     // Marks select snapshots.
     let opts = StatsOptions {
         marks_cpp: vec![0.0, 30.0],

@@ -166,9 +166,20 @@ fn render_info(s: &LogSummary) -> String {
     }
     let (first, last) = (s.first_collision, s.first_collision + s.collisions);
     let cpp = |c: u64| 2.0 * c as f64 / n;
+    // A log without records: what the run counted, from its end message.
+    let off = s.level() == granlog::config::CollisionLevel::Off;
+    let counted = s.end.as_ref().map(|e| e.collisions);
     line(
         "collisions",
         match (n.is_finite(), first) {
+            _ if off => match counted {
+                Some(c) if n.is_finite() => format!(
+                    "not recorded (record.collisions = off); the run made {c} ({:.2} \
+                     collisions per particle, 2C/N)",
+                    cpp(c)
+                ),
+                _ => "not recorded (record.collisions = off)".to_string(),
+            },
             (false, _) => s.collisions.to_string(),
             (true, 0) => format!(
                 "{} ({:.2} collisions per particle, 2C/N)",

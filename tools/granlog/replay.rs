@@ -154,14 +154,18 @@ fn verify(args: &ReplayArgs) -> Result<Outcome> {
                     );
                 }
             }
+            // What a damaged or unfinished log holds may verify, but the log does not:
+            // exit 1, so that a script checking the exit code never takes it for whole.
             if !v.summary.complete() {
                 crate::outln!(
-                    "note: the log is not complete ({}); verified what it holds",
+                    "NOT COMPLETE ({}): the part read verifies, the log does not; `granlog \
+                     recover` makes a finalized copy of that part",
                     v.summary
                         .damage
                         .as_deref()
                         .unwrap_or("no end message or footer")
                 );
+                return Ok(Outcome::Failed);
             }
             Ok(Outcome::Ok)
         }

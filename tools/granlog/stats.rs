@@ -240,20 +240,21 @@ pub fn render_stats(path: &Path, s: &Stats) -> String {
                 b.pressure_ratio
             );
         }
-        let imp = &s.impact_speeds;
-        let mean: f64 = imp
-            .u
-            .iter()
-            .zip(&imp.density)
-            .map(|(u, d)| u * d)
-            .sum::<f64>()
-            * (imp.u[1] - imp.u[0]);
-        let _ = writeln!(
-            o,
-            "\nimpact speeds: {} records; mean g/v_T = {mean:.4} (molecular chaos: sqrt(pi/2) = 1.2533){}",
-            s.records,
-            imp.below_g_star.map_or(String::new(), |f| format!("; fraction with g <= g*: {f:.4}"))
-        );
+        if let Some(imp) = &s.impact_speeds {
+            let mean: f64 = imp
+                .u
+                .iter()
+                .zip(&imp.density)
+                .map(|(u, d)| u * d)
+                .sum::<f64>()
+                * (imp.u[1] - imp.u[0]);
+            let _ = writeln!(
+                o,
+                "\nimpact speeds: {} records; mean g/v_T = {mean:.4} (molecular chaos: sqrt(pi/2) = 1.2533){}",
+                s.records,
+                imp.below_g_star.map_or(String::new(), |f| format!("; fraction with g <= g*: {f:.4}"))
+            );
+        }
     }
     let _ = writeln!(o, "\nsnapshots (c = v/v_T; Maxwell in brackets; density variance Var(N)/<N> in boxes of side l)");
     let _ = writeln!(
@@ -344,15 +345,17 @@ fn write_csv(dir: &Path, s: &Stats) -> Result<()> {
         );
     }
     files.push(("collisions.csv", c));
-    let mut i = String::from("u,density,maxwell\n");
-    for k in 0..s.impact_speeds.u.len() {
-        let _ = writeln!(
-            i,
-            "{:?},{:?},{:?}",
-            s.impact_speeds.u[k], s.impact_speeds.density[k], s.impact_speeds.maxwell[k]
-        );
+    if let Some(imp) = &s.impact_speeds {
+        let mut i = String::from("u,density,maxwell\n");
+        for k in 0..imp.u.len() {
+            let _ = writeln!(
+                i,
+                "{:?},{:?},{:?}",
+                imp.u[k], imp.density[k], imp.maxwell[k]
+            );
+        }
+        files.push(("impact_speeds.csv", i));
     }
-    files.push(("impact_speeds.csv", i));
     let mut sn = String::from("index,t,cpp,temperature,a2,a2_error,tail_c2,tail_c2_maxwell,tail_c3,tail_c3_maxwell,step_interval,step_interval_maxwell,largest_cluster\n");
     let mut dist = String::from("index,cpp,c,count,f,maxwell\n");
     let mut var = String::from("index,cpp,box_side,variance_ratio\n");

@@ -138,7 +138,7 @@ pub struct Stats {
     /// Collision statistics in logarithmic time bins.
     pub collisions: Vec<CollisionBin>,
     /// Impact speed distribution.
-    pub impact_speeds: ImpactSpeeds,
+    pub impact_speeds: Option<ImpactSpeeds>,
     /// Per snapshot (those chosen by [`StatsOptions::marks_cpp`]).
     pub snapshots: Vec<SnapshotStats>,
     /// Collisions per particle of every snapshot in the log, chosen or not.
@@ -450,20 +450,22 @@ pub fn log_stats(
     };
     let total: u64 = u_hist.iter().sum();
     let width = U_MAX / U_BINS as f64;
-    let impact_speeds = ImpactSpeeds {
-        u: (0..U_BINS).map(|k| (k as f64 + 0.5) * width).collect(),
-        density: u_hist
-            .iter()
-            .map(|&c| c as f64 / (total.max(1) as f64 * width))
-            .collect(),
-        maxwell: (0..U_BINS)
-            .map(|k| {
-                let (a, b) = (k as f64 * width, (k + 1) as f64 * width);
-                ((-a * a / 2.0).exp() - (-b * b / 2.0).exp()) / width
-            })
-            .collect(),
-        below_g_star: step_law.map(|_| below as f64 / records.max(1) as f64),
-    };
+    // None for a log without collision records: nothing to histogram.
+    let impact_speeds =
+        (config.record.collisions != crate::config::CollisionLevel::Off).then(|| ImpactSpeeds {
+            u: (0..U_BINS).map(|k| (k as f64 + 0.5) * width).collect(),
+            density: u_hist
+                .iter()
+                .map(|&c| c as f64 / (total.max(1) as f64 * width))
+                .collect(),
+            maxwell: (0..U_BINS)
+                .map(|k| {
+                    let (a, b) = (k as f64 * width, (k + 1) as f64 * width);
+                    ((-a * a / 2.0).exp() - (-b * b / 2.0).exp()) / width
+                })
+                .collect(),
+            below_g_star: step_law.map(|_| below as f64 / records.max(1) as f64),
+        });
     Ok(Stats {
         eos_elastic: theory::compressibility(config.eta),
         g2,

@@ -97,6 +97,8 @@ wc = cl.collisions(t0=20.0, t1=30.0)
 assert np.array_equal(wc["index"], w["index"]) and np.array_equal(bits(wc["t"]), bits(w["t"]))
 off = granlog.open(f"{work}/py-off.mcap")
 assert off.recording == "off" and off.status["complete"] and len(off.energy) == len(log.energy)
+so = off.stats()
+assert isinstance(so["collisions"], pd.DataFrame) and so["collisions"].empty and so["impact_speeds"] is None
 try:
     off.collisions()
     raise AssertionError("collisions of a log without them")

@@ -173,8 +173,11 @@ class Log:
         clustering), and the rest (theory constants) as they are."""
         s = json.loads(_granlog.stats(self.path, int(bins_per_decade), [float(m) for m in marks_cpp]))
         out: Dict[str, object] = {}
+        # The tables as DataFrames, empty ones too (a log without collision records has
+        # no collision bins; its impact_speeds is None).
+        tables = ("temperature", "collisions", "snapshots")
         for k, v in s.items():
-            if isinstance(v, list) and v and isinstance(v[0], dict):
+            if k in tables or (isinstance(v, list) and v and isinstance(v[0], dict)):
                 out[k] = pd.DataFrame(v)
             else:
                 out[k] = v
