@@ -32,11 +32,10 @@ fn a_fresh_recording_equals_the_golden_log() {
     assert!(report.collisions.0 > 2000);
 }
 
-/// Logs of format version 2 (a snapshot as one message) are still read: the golden log
-/// as version 2 wrote it holds the same records, samples and snapshots as a fresh
-/// recording.
-#[test]
-fn a_format_2_log_reads_as_the_same_recording() {
+/// The golden log as an older format version wrote it (`tests/fixtures/format-vK.mcap`)
+/// holds the same records, samples and snapshots as the format-4 golden log, read with
+/// today's reader (only the version, units and message times differ).
+fn reads_as_the_golden_log(fixture: &str) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests");
     let options = DiffOptions {
         ignore: [
@@ -53,39 +52,23 @@ fn a_format_2_log_reads_as_the_same_recording() {
         .collect(),
         ..DiffOptions::default()
     };
-    let old = root.join("fixtures/format-v2.mcap");
+    let old = root.join(fixture);
     let report = diff_logs(&old, &root.join("golden/golden.mcap"), &options).unwrap();
-    assert!(report.equal(), "{report:#?}");
+    assert!(report.equal(), "{fixture}: {report:#?}");
     assert_eq!(report.collisions.0, 3000);
     let summary = granlog::log::read_log(&old, |_| Ok(granlog::log::Flow::Continue)).unwrap();
     assert!(summary.complete() && summary.snapshots == 5, "{summary:?}");
 }
 
-/// Logs of format version 3 (ε stored, log_time in nanoseconds) are still read: the
-/// golden log as version 3 wrote it, its stored ε equal to the ε derived from the new one, holds the same records, samples and snapshots as a fresh
-/// recording.
+/// Format version 2 (a snapshot as one message) is still read.
+#[test]
+fn a_format_2_log_reads_as_the_same_recording() {
+    reads_as_the_golden_log("fixtures/format-v2.mcap");
+}
+
+/// Format version 3 (ε stored, log_time in nanoseconds) is still read, and its stored ε
+/// equals the ε today's reader derives for the format-4 log, record by record.
 #[test]
 fn a_format_3_log_reads_as_the_same_recording() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests");
-    let options = DiffOptions {
-        ignore: [
-            "start.version",
-            "start.format_version",
-            "start.units",
-            // Absent before format 4, where every log was recorded in full.
-            "start.config.record.collisions",
-            "log_time",
-            "publish_time",
-        ]
-        .into_iter()
-        .map(String::from)
-        .collect(),
-        ..DiffOptions::default()
-    };
-    let old = root.join("fixtures/format-v3.mcap");
-    let report = diff_logs(&old, &root.join("golden/golden.mcap"), &options).unwrap();
-    assert!(report.equal(), "{report:#?}");
-    assert_eq!(report.collisions.0, 3000);
-    let summary = granlog::log::read_log(&old, |_| Ok(granlog::log::Flow::Continue)).unwrap();
-    assert!(summary.complete() && summary.snapshots == 5, "{summary:?}");
+    reads_as_the_golden_log("fixtures/format-v3.mcap");
 }
