@@ -104,6 +104,10 @@ fn a_compact_log_answers_as_the_full_one_at_a_third_of_the_size() {
     assert_eq!(d.status.code(), Some(1), "{text}");
     assert!(text.contains("start.config.record.collisions"), "{text}");
     assert!(
+        text.contains("the runs agree: 4500 collision records"),
+        "{text}"
+    );
+    assert!(
         !text.contains("differing records") && !text.contains("first divergence"),
         "{text}"
     );
@@ -229,6 +233,12 @@ fn a_log_without_collisions_says_what_it_lacks() {
     let section = |t: &str, from: &str| t[t.find(from).unwrap()..].to_string();
     assert_eq!(section(&text, "\nsnapshots"), section(&full, "\nsnapshots"));
 
+    let d = granlog(&["diff", "full.mcap", "off.mcap"], &dir);
+    assert!(
+        stdout(&d).contains("collision records not compared: B records no collisions"),
+        "{}",
+        stdout(&d)
+    );
     // diff of two off logs: samples and snapshots compared.
     let d = granlog(&["diff", "off.mcap", "off.mcap"], &dir);
     assert_eq!(d.status.code(), Some(0), "{}", stdout(&d));

@@ -125,7 +125,17 @@ fn render_report(r: &DiffReport) -> String {
         };
         let _ = writeln!(o, "channel {t}: {a} {unit} vs {b}");
     }
-    if let Some(d) = &r.first_divergence {
+    // A log without records (record.collisions = off) has none to compare.
+    let off = r.metadata.iter().any(|(k, a, b)| {
+        k == "start.config.record.collisions" && (a == "\"off\"" || b == "\"off\"")
+    });
+    if off && r.collisions.0.min(r.collisions.1) == 0 {
+        let _ = writeln!(
+            o,
+            "collision records not compared: {} records no collisions (record.collisions = off)",
+            if r.collisions.0 == 0 { "A" } else { "B" }
+        );
+    } else if let Some(d) = &r.first_divergence {
         if d.field == "length" {
             let _ = writeln!(
                 o,
@@ -154,6 +164,18 @@ fn render_report(r: &DiffReport) -> String {
     }
     if let (n, Some(first)) = &r.differing_times {
         let _ = writeln!(o, "{n} messages differ in their times; first: {first}");
+    }
+    let physics_agrees = r.first_divergence.is_none()
+        && r.differing_samples.0 == 0
+        && r.differing_snapshots.0 == 0
+        && r.channels.is_empty();
+    if !r.equal() && physics_agrees {
+        let _ = writeln!(
+            o,
+            "the runs agree: {} collision records, energy samples and snapshots the same; only \
+             the above differs",
+            r.collisions.0
+        );
     }
     if r.equal() {
         let _ = writeln!(
