@@ -121,6 +121,19 @@ fn export_refuses_what_it_cannot_do() {
         ),
         (
             &[
+                "export",
+                "a.mcap",
+                "--format",
+                "csv",
+                "--snapshots",
+                "0",
+                "--out",
+                "-",
+            ][..],
+            "standard output",
+        ),
+        (
+            &[
                 "export", "a.mcap", "--format", "csv", "--at", "1,2", "--out", "s.csv",
             ],
             "csv of two",
@@ -158,7 +171,7 @@ fn export_refuses_what_it_cannot_do() {
         let o = granlog(args, &dir);
         assert_refused(&o, what);
     }
-    for f in ["s.csv", "s.xyz", "s.json"] {
+    for f in ["s.csv", "s.xyz", "s.json", "-", "-.json"] {
         assert!(!dir.join(f).exists(), "{f} left behind");
     }
 }

@@ -69,6 +69,13 @@ pub fn export(args: ExportArgs) -> Result<Outcome> {
             "csv holds one state: give one --at T or one --snapshots INDEX",
         ));
     }
+    if args.out.as_os_str() == "-" {
+        return Err(Error::argument(
+            "out",
+            "export writes a file (csv: with FILE.json beside it), not standard output; for \
+             one state on standard output use `granlog replay LOG --at T --out -`",
+        ));
+    }
     granlog::log::refuse_same_file(&args.log, &args.out, "the export")?;
     let output = Output::create(&args.out, args.force, OnFailure::Remove)?;
     let io = |output: &Output| {
