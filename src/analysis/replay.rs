@@ -175,6 +175,17 @@ impl Replayer {
         k: usize,
     ) -> std::result::Result<CollisionRecord, Mismatch> {
         let t = self.record_time(batch, k)?;
+        self.apply_at(batch, k, t)
+    }
+
+    /// [`Replayer::apply_from`] with the record's time already known (from
+    /// [`Replayer::record_time`]).
+    fn apply_at(
+        &mut self,
+        batch: &CollisionBatch,
+        k: usize,
+        t: f64,
+    ) -> std::result::Result<CollisionRecord, Mismatch> {
         let (g, eps) = (batch.g.get(k).copied(), batch.eps.get(k).copied());
         self.step(t, batch.i[k], batch.j[k], g, eps)
     }
@@ -342,7 +353,7 @@ pub fn state_at(path: &Path, t: f64) -> Result<(Config, Snapshot)> {
                         if time > t {
                             Ok(false)
                         } else {
-                            r.apply_from(&batch, k).map(|_| true)
+                            r.apply_at(&batch, k, time).map(|_| true)
                         }
                     });
                     match applied {

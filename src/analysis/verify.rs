@@ -230,13 +230,12 @@ impl<'a> Verifier<'a> {
                 if self.replayer.is_none() {
                     return Err(bad("collision records before the first snapshot".into()));
                 }
-                let mut outcome = Ok(());
-                for k in 0..batch.len() {
+                let mut outcome = self.reach().and_then(|()| self.level_holds(&batch));
+                let mut k = 0;
+                while outcome.is_ok() && k < batch.len() {
                     outcome = self.reach().and_then(|()| self.apply(&batch, k));
-                    if outcome.is_err() {
-                        break;
-                    }
-                    self.records += 1;
+                    self.records += outcome.is_ok() as u64;
+                    k += 1;
                 }
                 outcome
             }
@@ -473,33 +472,32 @@ impl<'a> Verifier<'a> {
 
     /// Applies one record; a sample taken after exactly the records before it must not
     /// be later than it.
-    fn apply(&mut self, batch: &CollisionBatch, k: usize) -> std::result::Result<(), Mismatch> {
-        let r = self.replayer.as_mut().expect("after the first snapshot");
+    /// A batch's kind against the config's recording level.
+    fn level_holds(&self, batch: &CollisionBatch) -> std::result::Result<(), Mismatch> {
         let compact = batch.columns == Columns::Compact;
         let level = self.config.as_ref().map(|c| c.record.collisions);
-        if compact != (level == Some(CollisionLevel::Compact)) {
-            return Err(mismatch(
-                format!("collision batch at record {}", batch.first_index),
-                format!(
-                    "{} records in a log whose config says record.collisions = {}",
-                    if compact { "compact" } else { "full" },
-                    level.map_or("?", CollisionLevel::name)
-                ),
-            ));
+        if compact == (level == Some(CollisionLevel::Compact)) {
+            return Ok(());
         }
-        let (i, j) = (batch.i[k], batch.j[k]);
-        let rec = Rec {
-            t: if compact {
-                r.compact_time(i, j, batch.t_corr[k])?
-            } else {
-                batch.t[k]
-            },
-            i,
-            j,
+        Err(mismatch(
+            format!("collision batch at record {}", batch.first_index),
+            format!(
+                "{} records in a log whose config says record.collisions = {}",
+                if compact { "compact" } else { "full" },
+                level.map_or("?", CollisionLevel::name)
+            ),
+        ))
+    }
+
+    fn apply(&mut self, batch: &CollisionBatch, k: usize) -> std::result::Result<(), Mismatch> {
+        let r = self.replayer.as_mut().expect("after the first snapshot");
+        let rec = &Rec {
+            t: r.record_time(batch, k)?,
+            i: batch.i[k],
+            j: batch.j[k],
             g: batch.g.get(k).copied(),
             eps: batch.eps.get(k).copied(),
         };
-        let rec = &rec;
         if self.format2 && rec.i > rec.j {
             return Err(mismatch(
                 format!(
