@@ -52,6 +52,13 @@ impl Resolver {
         }
     }
 
+    /// Whether the records need nothing but themselves: ε a function of each record's
+    /// g (no TC model) and t, g stored (not compact). Such a resolver can be cloned
+    /// and run on any batch, in any order.
+    pub fn is_stateless(&self) -> bool {
+        self.last.is_empty() && self.replayer.is_none()
+    }
+
     /// Fills in `batch`'s missing columns (nothing for a batch of layout 1 or 2, which
     /// stores them). The batch's records must be the next ones after what this resolver
     /// has seen.

@@ -7,7 +7,10 @@
 //! decompressed chunk, in [`Limits::record`]).
 //!
 //! Only the records a granlog reader needs are decoded (header, schemas, channels,
-//! metadata, messages, chunks, statistics, footer); indexes are skipped. Written from the
+//! metadata, messages, chunks, statistics, footer); indexes are skipped in a pass. For
+//! random access, [`read_summary`] reads a finalized file's summary section from its end
+//! (its CRC checked) and [`ChunkReader`] one chunk where its Chunk Index says (its CRC
+//! checked); the data section's CRC is then not checked (it needs a whole pass). Written from the
 //! MCAP specification (<https://mcap.dev/spec>); uses `zstd` and `crc32fast`.
 
 use std::collections::BTreeMap;
@@ -661,6 +664,209 @@ fn statistics(b: &mut Body) -> Result<Statistics, String> {
         chunk_count,
         channel_message_counts,
     })
+}
+
+/// One Chunk Index record of the summary: where a chunk is and what it spans.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ChunkEntry {
+    /// Smallest `log_time` of its messages.
+    pub start_time: u64,
+    /// Largest `log_time` of its messages.
+    pub end_time: u64,
+    /// Where the chunk record starts in the file.
+    pub offset: u64,
+    /// The chunk record's length, opcode and length field included.
+    pub length: u64,
+    /// The channels it holds messages of (its message indexes' channel ids).
+    pub channels: Vec<u16>,
+}
+
+/// What the summary section of a finalized file gives for random access.
+#[derive(Debug, Clone, Default)]
+pub struct SummaryIndex {
+    /// Channel id and topic of every Channel record of the summary.
+    pub channels: Vec<(u16, String)>,
+    /// Every Chunk Index record, in file order.
+    pub chunks: Vec<ChunkEntry>,
+    /// The Statistics record.
+    pub statistics: Option<Statistics>,
+}
+
+/// The footer's length field: summary start, summary offset start, summary CRC.
+const FOOTER_BODY: u64 = 20;
+
+/// Reads the summary section of a finalized MCAP file from its end: the footer and the
+/// closing magic, then the summary's records, whose CRC (the footer's) must match. An
+/// error says why the file cannot be read this way (not finalized, no summary, damage);
+/// a reader then falls back on a pass through the file.
+pub fn read_summary<F: Read + std::io::Seek>(
+    file: &mut F,
+    limits: Limits,
+) -> Result<SummaryIndex, String> {
+    use std::io::SeekFrom;
+    let tail = 1 + 8 + FOOTER_BODY + MAGIC.len() as u64;
+    if limits.file < tail + MAGIC.len() as u64 {
+        return Err("too short to have a footer".into());
+    }
+    let footer_at = limits.file - tail;
+    let mut footer = [0u8; 1 + 8 + 20 + 8];
+    file.seek(SeekFrom::Start(footer_at))
+        .and_then(|_| file.read_exact(&mut footer))
+        .map_err(|e| format!("cannot read its footer: {e}"))?;
+    if footer[0] != op::FOOTER
+        || u64::from_le_bytes(footer[1..9].try_into().unwrap()) != FOOTER_BODY
+        || &footer[29..] != MAGIC
+    {
+        return Err("no footer and closing magic at its end (not finalized)".into());
+    }
+    let summary_start = u64::from_le_bytes(footer[9..17].try_into().unwrap());
+    let stored = u32::from_le_bytes(footer[25..29].try_into().unwrap());
+    if summary_start == 0 {
+        return Err("no summary section".into());
+    }
+    if summary_start < MAGIC.len() as u64 || summary_start > footer_at {
+        return Err(format!(
+            "the footer's summary start {summary_start} is outside the file"
+        ));
+    }
+    let len = (footer_at - summary_start) as usize;
+    if len > limits.record {
+        return Err(format!(
+            "a summary section of {len} bytes, more than this file can hold"
+        ));
+    }
+    let mut summary = vec![0u8; len];
+    file.seek(SeekFrom::Start(summary_start))
+        .and_then(|_| file.read_exact(&mut summary))
+        .map_err(|e| format!("cannot read its summary section: {e}"))?;
+    let mut crc = crc32fast::Hasher::new();
+    crc.update(&summary);
+    crc.update(&footer[..25]);
+    let computed = crc.finalize();
+    if stored == 0 || stored != computed {
+        return Err(format!(
+            "the summary section's CRC does not match (stored {stored:08x}, computed \
+             {computed:08x})"
+        ));
+    }
+    let mut index = SummaryIndex::default();
+    let mut b = Body::new(&summary);
+    while b.at < summary.len() {
+        let at = summary_start + b.at as u64;
+        let place = |e: String| format!("summary record at byte {at}: {e}");
+        let opcode = b.take(1).map_err(place)?[0];
+        let len = b.u64().map_err(place)?;
+        let body = b
+            .take(usize::try_from(len).unwrap_or(usize::MAX))
+            .map_err(|_| place("it runs past the summary section".into()))?;
+        let mut r = Body::new(body);
+        match opcode {
+            op::CHANNEL => {
+                let id = r.u16().map_err(place)?;
+                let _schema = r.u16().map_err(place)?;
+                let topic = r.string().map_err(place)?;
+                index.channels.push((id, topic.to_string()));
+            }
+            op::CHUNK_INDEX => index.chunks.push(chunk_entry(&mut r).map_err(place)?),
+            op::STATISTICS => index.statistics = Some(statistics(&mut r).map_err(place)?),
+            _ => {}
+        }
+    }
+    for (k, c) in index.chunks.iter().enumerate() {
+        let fits = c
+            .offset
+            .checked_add(c.length)
+            .is_some_and(|e| e <= summary_start);
+        if !fits || c.length < 9 || c.offset < MAGIC.len() as u64 {
+            return Err(format!("chunk index {k} points outside the data section"));
+        }
+    }
+    Ok(index)
+}
+
+fn chunk_entry(b: &mut Body) -> Result<ChunkEntry, String> {
+    let start_time = b.u64()?;
+    let end_time = b.u64()?;
+    let offset = b.u64()?;
+    let length = b.u64()?;
+    let mut offsets = Body::new(b.bytes_u32()?);
+    let mut channels = Vec::new();
+    while offsets.at < offsets.data.len() {
+        channels.push(offsets.u16()?);
+        offsets.u64()?;
+    }
+    Ok(ChunkEntry {
+        start_time,
+        end_time,
+        offset,
+        length,
+        channels,
+    })
+}
+
+/// Reads single chunks by their index entry: the chunk record, its CRC checked before
+/// any record inside is handed on, as in [`read_container`]. One per thread (it keeps a
+/// decompressor and its buffers).
+pub struct ChunkReader {
+    pass: Pass,
+}
+
+impl ChunkReader {
+    /// A reader of the chunks of a file within `limits`.
+    pub fn new(limits: Limits) -> Self {
+        ChunkReader {
+            pass: Pass {
+                limits,
+                body: Vec::new(),
+                chunk: Vec::new(),
+                decompressor: None,
+                section: Section::Data,
+                chunks: 0,
+            },
+        }
+    }
+
+    /// Reads the chunk `entry` names and calls `on` for every record inside it (schemas,
+    /// channels, messages). `Ok(Err(why))`: the chunk is damaged or not where the index
+    /// says; its records were not used.
+    pub fn read<F: Read + std::io::Seek, E>(
+        &mut self,
+        file: &mut F,
+        entry: &ChunkEntry,
+        mut on: impl FnMut(Item) -> Result<Next, E>,
+    ) -> Result<Result<(), String>, E> {
+        use std::io::SeekFrom;
+        let at = entry.offset;
+        let mut body = std::mem::take(&mut self.pass.body);
+        let read = (|| {
+            let mut head = [0u8; 9];
+            file.seek(SeekFrom::Start(at))
+                .and_then(|_| file.read_exact(&mut head))
+                .map_err(|e| format!("cannot read the chunk at byte {at}: {e}"))?;
+            let len = u64::from_le_bytes(head[1..].try_into().unwrap());
+            if head[0] != op::CHUNK || len != entry.length - 9 {
+                return Err(format!("no chunk of {} bytes at byte {at}", entry.length));
+            }
+            if len > self.pass.limits.record as u64 {
+                return Err(format!(
+                    "the chunk at byte {at} is longer than this file can hold"
+                ));
+            }
+            body.resize(len as usize, 0);
+            file.read_exact(&mut body)
+                .map_err(|e| format!("cannot read the chunk at byte {at}: {e}"))
+        })();
+        let outcome = match read {
+            Err(why) => Ok(Err(why)),
+            Ok(()) => match self.pass.chunk(&body, at, &mut on) {
+                Ok(()) | Err(Stop::Done) => Ok(Ok(())),
+                Err(Stop::Damage(d)) => Ok(Err(d)),
+                Err(Stop::Caller(e)) => Err(e),
+            },
+        };
+        self.pass.body = body;
+        outcome
+    }
 }
 
 #[cfg(test)]

@@ -1,7 +1,8 @@
 //! The MCAP log: its format ([`format`]: channels, schemas, settings; the binary layouts
 //! of [`collisions`] and [`snapshot`]), the recorder that writes it ([`writer`], an
 //! observer of the run), the container reader that checks every checksum and length
-//! ([`container`]) and the reader that streams a log's messages and bookkeeping
+//! ([`container`]), the reader of a finalized log's chunk index ([`index`], for windows
+//! and parallel reads) and the reader that streams a log's messages and bookkeeping
 //! ([`reader`]). Uses the run's observer types, the engine's view, the physics, the base.
 //! Specified in `docs/format.md`.
 
@@ -9,6 +10,7 @@ pub mod collisions;
 mod columns;
 pub mod container;
 pub mod format;
+pub mod index;
 pub mod reader;
 pub mod snapshot;
 pub mod writer;

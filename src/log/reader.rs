@@ -23,7 +23,7 @@ const RECORD_LIMIT: usize = 1 << 32;
 /// length field must not make the reader allocate gigabytes for a small file. Records
 /// are no longer than the file; decompressed chunks are a few times their compressed
 /// size (16 × leaves room for the best-compressing snapshot).
-fn record_limit(bytes: u64) -> usize {
+pub(crate) fn record_limit(bytes: u64) -> usize {
     let by_size = bytes.saturating_mul(16).max(64 << 20);
     by_size.min(RECORD_LIMIT as u64) as usize
 }
@@ -55,7 +55,7 @@ impl Topic {
         }
     }
 
-    fn from_name(name: &str) -> Option<Topic> {
+    pub(crate) fn from_name(name: &str) -> Option<Topic> {
         match name {
             TOPIC_RUN => Some(Topic::Run),
             TOPIC_COLLISIONS => Some(Topic::Collisions),
@@ -347,7 +347,7 @@ pub fn read_log_from(
 }
 
 /// For a binary channel, a message of a layout version this reader does not know.
-fn unknown_layout(topic: Topic, data: &[u8]) -> Option<String> {
+pub(crate) fn unknown_layout(topic: Topic, data: &[u8]) -> Option<String> {
     let (what, known) = match topic {
         Topic::Collisions => ("collision batch", 1..=COLLISION_LAYOUT),
         Topic::Snapshots => ("snapshot", 1..=SNAPSHOT_LAYOUT),

@@ -16,6 +16,7 @@ mod levels;
 mod log;
 mod mutation;
 mod physics;
+mod pieces;
 mod render;
 mod replay;
 mod stats;

@@ -14,10 +14,8 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use granlog::analysis::export::{for_each_frame, Frames};
-use granlog::analysis::records::Resolver;
+use granlog::analysis::pieces::{collision_pieces, Piece, PieceOptions};
 use granlog::analysis::stats::{log_stats, StatsOptions};
-use granlog::config::CollisionLevel;
-use granlog::log::collisions::Columns as Kind;
 use granlog::log::{read_log, Flow, Snapshot, Topic};
 use granlog::Error;
 
@@ -118,199 +116,53 @@ fn read_summary<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDi
     Ok(d)
 }
 
-/// What the reading thread hands the decoding thread.
-enum Raw {
-    /// The run's config, from the start message.
-    Config(Box<granlog::config::Config>),
-    /// The log's first snapshot, where the records' derived columns start from.
-    First(Box<granlog::log::Snapshot>),
-    /// A `/collisions` message.
-    Batch(Vec<u8>),
-}
-
-/// Columns of collision records gathered for Python: the run indices and the records.
-struct Columns {
-    index: Vec<u64>,
-    batch: granlog::log::CollisionBatch,
-}
-
-impl Columns {
-    fn with_capacity(n: usize) -> Self {
-        Columns {
-            index: Vec::with_capacity(n),
-            batch: granlog::log::CollisionBatch::with_capacity(n),
-        }
-    }
-
-    fn len(&self) -> usize {
-        self.index.len()
-    }
-
-    fn into_dict(self, py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
-        let d = PyDict::new(py);
-        let b = self.batch;
-        d.set_item("index", self.index.into_pyarray(py))?;
-        d.set_item("t", b.t.into_pyarray(py))?;
-        d.set_item("i", b.i.into_pyarray(py))?;
-        d.set_item("j", b.j.into_pyarray(py))?;
-        d.set_item("g", b.g.into_pyarray(py))?;
-        d.set_item("eps", b.eps.into_pyarray(py))?;
-        Ok(d)
-    }
+fn piece_dict(py: Python<'_>, p: Piece) -> PyResult<Bound<'_, PyDict>> {
+    let d = PyDict::new(py);
+    let b = p.batch;
+    d.set_item("index", p.index.into_pyarray(py))?;
+    d.set_item("t", b.t.into_pyarray(py))?;
+    d.set_item("i", b.i.into_pyarray(py))?;
+    d.set_item("j", b.j.into_pyarray(py))?;
+    d.set_item("g", b.g.into_pyarray(py))?;
+    d.set_item("eps", b.eps.into_pyarray(py))?;
+    Ok(d)
 }
 
 /// The collision records with t0 <= t <= t1, in run order, in pieces of about `size`
-/// records: the log is read on a thread of its own, at most two pieces ahead, so memory
-/// stays bounded over a log of any size; the pass stops at the first record past t1.
+/// records (`granlog::analysis::pieces`: through the chunk index on `threads` threads
+/// when the log has one): read on threads of their own, at most two pieces ahead, so
+/// memory stays bounded over a log of any size.
 #[pyclass]
 struct CollisionPieces {
-    rx: Option<Mutex<Receiver<Result<Columns, Error>>>>,
+    rx: Option<Mutex<Receiver<Result<Piece, Error>>>>,
 }
 
 #[pymethods]
 impl CollisionPieces {
     #[new]
-    fn new(path: PathBuf, t0: f64, t1: f64, size: usize) -> Self {
-        let (tx, rx) = sync_channel::<Result<Columns, Error>>(2);
-        let size = size.max(1);
-        // Two stages on two threads: the reader (CRCs, decompression, the log's own
-        // checks) hands the raw batches on; the decoder unshuffles them into pieces.
-        let (raw_tx, raw_rx) = sync_channel::<Raw>(64);
-        let reader_path = path.clone();
-        let reader = std::thread::spawn(move || {
-            // Batches before the window can be skipped only when a record's ε follows
-            // from its own g (no TC model) and the log stores its times (not compact).
-            let mut skip_early = false;
-            let mut started = false;
-            read_log(&reader_path, |m| {
-                let bad = |e| Error::bad_log(&reader_path, e);
-                let sent = match m.topic {
-                    Topic::Run => match granlog::analysis::replay::start_config(&reader_path, m)? {
-                        Some(c) => {
-                            skip_early = c.restitution.tc().is_none()
-                                && c.record.collisions == CollisionLevel::Full;
-                            raw_tx.send(Raw::Config(Box::new(c)))
-                        }
-                        None => Ok(()),
-                    },
-                    Topic::Snapshots if !started => {
-                        started = true;
-                        raw_tx.send(Raw::First(Box::new(m.snapshot().map_err(bad)?)))
-                    }
-                    Topic::Collisions => {
-                        // Batches wholly before the window are not even copied (only when
-                        // the window has a start).
-                        if skip_early && t0 > f64::NEG_INFINITY {
-                            let head = granlog::log::CollisionBatch::peek(m.data).map_err(bad)?;
-                            if head.span.is_some_and(|(_, last)| last < t0) {
-                                return Ok(Flow::Continue);
-                            }
-                        }
-                        raw_tx.send(Raw::Batch(m.data.to_vec()))
-                    }
-                    _ => Ok(()),
-                };
-                // The decoder hung up (past the window, or Python let go): stop.
-                Ok(match sent {
-                    Ok(()) => Flow::Continue,
-                    Err(_) => Flow::Stop,
-                })
-            })
-        });
+    #[pyo3(signature = (path, t0, t1, size, threads=0))]
+    fn new(path: PathBuf, t0: f64, t1: f64, size: usize, threads: usize) -> Self {
+        let (tx, rx) = sync_channel::<Result<Piece, Error>>(2);
+        let mut options = PieceOptions {
+            t0,
+            t1,
+            size: size.max(1),
+            ..PieceOptions::default()
+        };
+        if threads > 0 {
+            options.threads = threads;
+        }
         std::thread::spawn(move || {
-            let capacity = size + 4096;
-            let mut piece = Columns::with_capacity(capacity);
-            let mut decoded = || -> Result<(), Error> {
-                let mut b = granlog::log::CollisionBatch::default();
-                let bad = |e| Error::bad_log(&path, e);
-                let mut config = None;
-                let mut resolver: Option<Resolver> = None;
-                for raw in raw_rx.iter() {
-                    let data = match raw {
-                        Raw::Config(c) => {
-                            config = Some(*c);
-                            continue;
-                        }
-                        Raw::First(snap) => {
-                            if let Some(c) = &config {
-                                resolver = Some(Resolver::new(c, &snap));
-                            }
-                            continue;
-                        }
-                        Raw::Batch(data) => data,
-                    };
-                    let resolver = resolver
-                        .as_mut()
-                        .ok_or_else(|| bad("collision records before the first snapshot".into()))?;
-                    let replayed = |m: granlog::analysis::replay::Mismatch| {
-                        bad(format!("the log does not replay: {m}"))
-                    };
-                    let head = granlog::log::CollisionBatch::peek(&data).map_err(bad)?;
-                    let whole = head.span.is_some_and(|(a, z)| a >= t0 && z <= t1);
-                    if whole && head.columns == Kind::Full {
-                        // The whole batch in the window: decoded straight onto the piece,
-                        // its derived column filled in there.
-                        let from = piece.batch.len();
-                        let (first, n) =
-                            granlog::log::CollisionBatch::decode_append(&data, &mut piece.batch)
-                                .map_err(bad)?;
-                        resolver
-                            .resolve_from(&mut piece.batch, from)
-                            .map_err(replayed)?;
-                        piece.index.extend(first..first + n as u64);
-                    } else {
-                        b.clear(0);
-                        b.first_index = granlog::log::CollisionBatch::decode_append(&data, &mut b)
-                            .map_err(bad)?
-                            .0;
-                        resolver.resolve(&mut b).map_err(replayed)?;
-                        let n = b.len();
-                        let mut k = 0;
-                        if whole {
-                            // A compact batch wholly in the window, replayed.
-                            piece.index.extend(b.first_index..b.first_index + n as u64);
-                            let p = &mut piece.batch;
-                            p.t.extend_from_slice(&b.t);
-                            p.i.extend_from_slice(&b.i);
-                            p.j.extend_from_slice(&b.j);
-                            p.g.extend_from_slice(&b.g);
-                            p.eps.extend_from_slice(&b.eps);
-                            k = n;
-                        }
-                        for k in k..n {
-                            let t = b.t[k];
-                            if t > t1 {
-                                return Ok(());
-                            }
-                            if t >= t0 {
-                                piece.index.push(b.first_index + k as u64);
-                                piece.batch.push(b.get(k));
-                            }
-                        }
-                    }
-                    if piece.len() >= size {
-                        let full = std::mem::replace(&mut piece, Columns::with_capacity(capacity));
-                        if tx.send(Ok(full)).is_err() {
-                            return Ok(()); // Python let go of the iterator
-                        }
-                    }
+            let read = collision_pieces(&path, &options, |p| {
+                // Python let go of the iterator: stop.
+                if tx.send(Ok(p)).is_ok() {
+                    Flow::Continue
+                } else {
+                    Flow::Stop
                 }
-                Ok(())
-            };
-            let mut result = decoded();
-            drop(raw_rx);
-            // The reader's verdict (damage is no error: what was read is given).
-            if let Err(e) = reader.join().expect("the reader thread does not panic") {
-                result = result.and(Err(e));
-            }
-            match result {
-                Ok(()) if piece.len() > 0 => {
-                    let _ = tx.send(Ok(piece));
-                }
-                Ok(()) => {}
-                Err(e) => {
-                    let _ = tx.send(Err(e));
-                }
+            });
+            if let Err(e) = read {
+                let _ = tx.send(Err(e));
             }
         });
         CollisionPieces {
@@ -328,7 +180,7 @@ impl CollisionPieces {
         };
         let next = py.detach(|| rx.lock().expect("one reader at a time").recv());
         match next {
-            Ok(Ok(piece)) => Ok(Some(piece.into_dict(py)?)),
+            Ok(Ok(piece)) => Ok(Some(piece_dict(py, piece)?)),
             Ok(Err(e)) => {
                 self.rx = None;
                 Err(py_err(e))

@@ -139,19 +139,21 @@ class Log:
         self.recording: str = self.config.get("record", {}).get("collisions", "full")
 
     def iter_collisions(
-        self, t0: float = -np.inf, t1: float = np.inf, piece: int = 1 << 16
+        self, t0: float = -np.inf, t1: float = np.inf, piece: int = 1 << 16, threads: int = 0
     ) -> Iterator[Dict[str, np.ndarray]]:
         """The collision records with t0 <= t <= t1 in run order, as dicts of numpy arrays
-        (`index` the run index, `t`, `i`, `j`, `g`, `eps`) of about `piece` records each;
-        the log is read ahead on a thread of its own, at most two pieces ahead. ε is
-        derived from g and the law (not stored from format 4 on); a compact log's t and g
-        come from a replay of it, from its start up to t1."""
+        (`index` the run index, `t`, `i`, `j`, `g`, `eps`) of about `piece` records each,
+        read ahead at most two pieces. A finalized log is read through its chunk index:
+        the window's first chunk is found without reading what comes before, and the
+        chunks are decoded on `threads` threads (0: one per core). ε is derived from g
+        and the law (not stored from format 4 on); a compact log's t and g come from a
+        replay of it, from the last snapshot before t0."""
         if self.recording == "off":
             raise LogError(
                 f"{self.path}: this log records no collisions (record.collisions = off): "
                 "only its energy samples and snapshots can be read"
             )
-        return iter(_granlog.CollisionPieces(self.path, float(t0), float(t1), int(piece)))
+        return iter(_granlog.CollisionPieces(self.path, float(t0), float(t1), int(piece), int(threads)))
 
     def collisions(self, t0: float = -np.inf, t1: float = np.inf) -> Dict[str, np.ndarray]:
         """The collision records with t0 <= t <= t1, all in one dict of numpy arrays."""
