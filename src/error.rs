@@ -77,6 +77,15 @@ pub enum Error {
         /// What was asked and what the log holds.
         message: String,
     },
+    /// A sweep file that cannot be planned, or a sweep directory that does not hold
+    /// what its manifest says: one line per problem (every bad point of a sweep is
+    /// named before anything runs).
+    Sweep {
+        /// The sweep file or directory.
+        source: String,
+        /// Each problem, in one line.
+        problems: Vec<String>,
+    },
     /// A file is not a (readable) granlog log.
     BadLog {
         /// The file concerned.
@@ -147,6 +156,13 @@ impl fmt::Display for Error {
             ),
             Error::Argument { name, message } => write!(f, "--{name}: {message}"),
             Error::OutOfRange { path, message } => write!(f, "{}: {message}", path.display()),
+            Error::Sweep { source, problems } => {
+                let lines: Vec<String> = problems
+                    .iter()
+                    .map(|p| format!("sweep {source}: {p}"))
+                    .collect();
+                write!(f, "{}", lines.join("\n"))
+            }
             Error::BadLog { path, message } => {
                 write!(
                     f,

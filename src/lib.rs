@@ -13,7 +13,9 @@
 //! 5. [`run`]: one experiment: the initial state, the schedules, stop conditions,
 //!    observers, long-run checks, the progress line;
 //! 6. [`log`]: the MCAP format, the recorder, the container reader and the log reader;
-//! 7. [`analysis`]: replay, verify, recover, stats, render, diff — from the log alone.
+//! 7. [`analysis`]: replay, verify, recover, stats, render, diff — from the log alone;
+//! 8. [`sweep`]: ensembles and parameter sweeps: the plan, each run's status, statistics
+//!    over replicas.
 
 pub mod analysis;
 pub mod config;
@@ -24,6 +26,7 @@ pub mod output;
 pub mod physics;
 pub mod rng;
 pub mod run;
+pub mod sweep;
 
 pub use config::Config;
 pub use error::{Error, Result};

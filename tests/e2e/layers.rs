@@ -11,7 +11,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 /// The layers, bottom up: a module may use its own layer and those before it.
-const LAYERS: [(&str, &[&str]); 7] = [
+const LAYERS: [(&str, &[&str]); 8] = [
     ("base", &["error", "output", "rng"]),
     ("physics", &["physics"]),
     ("config", &["config"]),
@@ -19,6 +19,7 @@ const LAYERS: [(&str, &[&str]); 7] = [
     ("run", &["run"]),
     ("log", &["log"]),
     ("analysis", &["analysis"]),
+    ("sweep", &["sweep"]),
 ];
 
 /// The layer of a module path (`physics::collision` → 1).

@@ -20,3 +20,4 @@ mod pieces;
 mod render;
 mod replay;
 mod stats;
+mod sweep;

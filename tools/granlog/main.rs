@@ -14,6 +14,7 @@ mod render;
 mod replay;
 mod run;
 mod stats;
+mod sweep;
 
 use std::process::ExitCode;
 
@@ -51,6 +52,9 @@ enum Command {
     /// Copy what is readable of an unfinished log (killed run, full disk) into a
     /// finalized one, and say what was lost.
     Recover(recover::RecoverArgs),
+    /// Ensembles and parameter sweeps: plan, run (locally or on Slurm), status, statistics
+    /// over replicas.
+    Sweep(sweep::SweepArgs),
     /// Measure speed, log size and memory (several runs per case, medians).
     Bench(bench::BenchArgs),
     /// Print a shell completion script (e.g. `granlog completions bash >
@@ -106,6 +110,7 @@ fn main() -> ExitCode {
         Command::Diff(args) => diff::diff(args),
         Command::Export(args) => export::export(args),
         Command::Recover(args) => recover::recover(args),
+        Command::Sweep(args) => sweep::sweep(args),
         Command::Bench(args) => bench::bench(args),
         Command::Completions { shell } => {
             let mut script = Vec::new();
@@ -128,7 +133,10 @@ fn main() -> ExitCode {
         Ok(Outcome::Interrupted(code)) => ExitCode::from(code),
         Ok(Outcome::Failed) => ExitCode::from(1),
         Err(e) => {
-            say(&format!("granlog: {e}"));
+            // One line per problem (a sweep names every bad point), each prefixed.
+            for line in e.to_string().lines() {
+                say(&format!("granlog: {line}"));
+            }
             ExitCode::from(2)
         }
     }
