@@ -2158,6 +2158,234 @@ fn draw_legend<DB: DrawingBackend>(
     Ok(())
 }
 
+// ---------------------------------------------------------------------------------------
+// Plots of an ensemble (a sweep's replicas, averaged point by point: `crate::sweep`).
+
+/// One curve of an ensemble with its error band: (x, mean, standard error).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BandSeries {
+    /// Its legend entry.
+    pub label: String,
+    /// Its points, x increasing.
+    pub points: Vec<(f64, f64, Option<f64>)>,
+}
+
+/// Size of the ensemble's temperature plot.
+pub const ENSEMBLE_TEMPERATURE_SIZE: (u32, u32) = (900, 650);
+/// Size of the ensemble's plot against the varied parameter (two panels).
+pub const ENSEMBLE_PARAMETER_SIZE: (u32, u32) = (900, 850);
+
+/// Writes `temperature.png` and `.svg` into `dir`: each series' mean T(t) on log–log
+/// axes within its band of ± one standard error. Returns the files.
+pub fn write_ensemble_temperature(
+    dir: &Path,
+    title: &[&str],
+    series: &[BandSeries],
+) -> Result<Vec<PathBuf>> {
+    ensure_font()?;
+    let mut files = Vec::new();
+    for ext in ["png", "svg"] {
+        let px = if ext == "png" { Px(PNG_SCALE) } else { Px(1) };
+        let p = dir.join(format!("temperature.{ext}"));
+        let dims = px.dims(ENSEMBLE_TEMPERATURE_SIZE);
+        match px.0 {
+            1 => write_svg(&p, dims, |a| plot_bands(a, title, series, px)),
+            _ => write_png(&p, dims, |a| plot_bands(a, title, series, px)),
+        }?;
+        files.push(p);
+    }
+    Ok(files)
+}
+
+fn plot_bands<DB: DrawingBackend>(
+    area: &Area<DB>,
+    title: &[&str],
+    series: &[BandSeries],
+    px: Px,
+) -> Drawn {
+    let e = one_line;
+    let (_, desc, ticks, legend) = px.fonts();
+    let body = plot_title(area, title, px)?;
+    let pts = || {
+        series
+            .iter()
+            .flat_map(|s| s.points.iter().filter(|p| p.0 > 0.0))
+    };
+    let x = LogAxis::around(pts().map(|p| p.0), 1.5);
+    let y = LogAxis::around(pts().map(|p| p.1), 1.5);
+    let mut chart = ChartBuilder::on(&body)
+        .margin(px.n(12))
+        .margin_right(px.n(30))
+        .x_label_area_size(px.n(60))
+        .y_label_area_size(px.n(80))
+        .build_cartesian_2d(x.coord(), y.coord())
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("time t  [σ (m/T₀)^½]")
+        .y_desc("T / T₀")
+        .label_style(font(ticks))
+        .axis_desc_style(font(desc))
+        .x_label_formatter(&|v| x.label(*v))
+        .y_label_formatter(&|v| y.label(*v))
+        .draw()
+        .map_err(e)?;
+    let mut entries = Vec::new();
+    for (k, s) in series.iter().enumerate() {
+        let colour = PALETTE[k % PALETTE.len()];
+        let points: Vec<_> = s.points.iter().filter(|p| p.0 > 0.0).collect();
+        let clamp = |v: f64| v.clamp(y.lo, y.hi);
+        // The band: mean + se forwards, mean − se back.
+        let mut band: Vec<(f64, f64)> = points
+            .iter()
+            .map(|p| (p.0, clamp(p.1 + p.2.unwrap_or(0.0))))
+            .collect();
+        band.extend(
+            points
+                .iter()
+                .rev()
+                .map(|p| (p.0, clamp(p.1 - p.2.unwrap_or(0.0)))),
+        );
+        chart
+            .draw_series(std::iter::once(Polygon::new(
+                band,
+                colour.mix(0.25).filled(),
+            )))
+            .map_err(e)?;
+        chart
+            .draw_series(LineSeries::new(
+                points.iter().map(|p| (p.0, p.1)),
+                colour.stroke_width(px.n(2)),
+            ))
+            .map_err(e)?;
+        entries.push((Swatch::Line(colour), s.label.clone()));
+    }
+    entries.push((Swatch::Gap, String::new()));
+    entries.push((
+        Swatch::Heading,
+        "bands: ± one standard error of the mean".into(),
+    ));
+    legend_in_corner(area, chart.plotting_area(), &entries, legend, px)
+}
+
+/// One panel of [`write_ensemble_parameter`]: its y axis name and its series.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParameterPanel {
+    /// The y axis name.
+    pub y_desc: String,
+    /// The series, one marker each, with ± one standard error.
+    pub series: Vec<BandSeries>,
+}
+
+/// Writes `FILE.png` and `.svg` into `dir`: panels of means with error bars against the
+/// varied parameter `x_desc`, one above the other. Returns the files.
+pub fn write_ensemble_parameter(
+    dir: &Path,
+    file: &str,
+    title: &[&str],
+    x_desc: &str,
+    panels: &[ParameterPanel],
+) -> Result<Vec<PathBuf>> {
+    ensure_font()?;
+    let mut files = Vec::new();
+    for ext in ["png", "svg"] {
+        let px = if ext == "png" { Px(PNG_SCALE) } else { Px(1) };
+        let p = dir.join(format!("{file}.{ext}"));
+        let dims = px.dims(ENSEMBLE_PARAMETER_SIZE);
+        match px.0 {
+            1 => write_svg(&p, dims, |a| plot_parameter(a, title, x_desc, panels, px)),
+            _ => write_png(&p, dims, |a| plot_parameter(a, title, x_desc, panels, px)),
+        }?;
+        files.push(p);
+    }
+    Ok(files)
+}
+
+fn plot_parameter<DB: DrawingBackend>(
+    area: &Area<DB>,
+    title: &[&str],
+    x_desc: &str,
+    panels: &[ParameterPanel],
+    px: Px,
+) -> Drawn {
+    let e = one_line;
+    let (_, desc, ticks, legend) = px.fonts();
+    let body = plot_title(area, title, px)?;
+    let (w, _) = body.dim_in_pixel();
+    let (plots, key) = body.split_horizontally(w - px.n(220));
+    let areas = plots.split_evenly((panels.len().max(1), 1));
+    let xs = || {
+        panels
+            .iter()
+            .flat_map(|p| p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0)))
+    };
+    let (x0, x1) = xs().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(v), b.max(v))
+    });
+    let pad = if x1 > x0 {
+        0.08 * (x1 - x0)
+    } else {
+        0.1 * x0.abs().max(1.0)
+    };
+    let (x0, x1) = (x0 - pad, x1 + pad);
+    let mut entries = Vec::new();
+    for (k, (panel, sub)) in panels.iter().zip(&areas).enumerate() {
+        let ys = || panel.series.iter().flat_map(|s| s.points.iter());
+        let lo = ys()
+            .map(|p| p.1 - p.2.unwrap_or(0.0))
+            .fold(f64::INFINITY, f64::min);
+        let hi = ys()
+            .map(|p| p.1 + p.2.unwrap_or(0.0))
+            .fold(f64::NEG_INFINITY, f64::max);
+        let (lo, hi) = if hi > lo {
+            (lo, hi)
+        } else {
+            (lo - 1.0, hi + 1.0)
+        };
+        let ypad = 0.1 * (hi - lo);
+        let last = k + 1 == panels.len();
+        let mut chart = ChartBuilder::on(sub)
+            .margin(px.n(12))
+            .x_label_area_size(px.n(if last { 60 } else { 30 }))
+            .y_label_area_size(px.n(90))
+            .build_cartesian_2d(x0..x1, (lo - ypad)..(hi + ypad))
+            .map_err(e)?;
+        let mut mesh = chart.configure_mesh();
+        mesh.y_desc(panel.y_desc.as_str())
+            .label_style(font(ticks))
+            .axis_desc_style(font(desc))
+            .x_label_formatter(&|v| linear_tick(*v))
+            .y_label_formatter(&|v| linear_tick(*v));
+        if last {
+            mesh.x_desc(x_desc);
+        }
+        mesh.draw().map_err(e)?;
+        for (m, s) in panel.series.iter().enumerate() {
+            let colour = PALETTE[m % PALETTE.len()];
+            let mut elements = Vec::new();
+            for &(x, y, se) in &s.points {
+                if let Some(se) = se {
+                    elements.extend(error_bar((x, y - se, y + se), colour, px));
+                }
+                elements.push(marker(m, (x, y), colour, px));
+            }
+            draw_all(chart.plotting_area(), &elements)?;
+            chart
+                .draw_series(LineSeries::new(
+                    s.points.iter().map(|p| (p.0, p.1)),
+                    colour.mix(0.5).stroke_width(px.n(1)),
+                ))
+                .map_err(e)?;
+            if k == 0 {
+                entries.push((Swatch::Marker(m, colour), s.label.clone()));
+            }
+        }
+    }
+    entries.push((Swatch::Gap, String::new()));
+    entries.push((Swatch::Heading, "bars: ± one standard error".into()));
+    draw_legend(&key, (px.i(4), px.i(20)), &entries, (legend, px), false)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,7 +1,7 @@
 //! Ensembles and sweeps: a sweep file expanded into runs ([`plan`]), the sweep directory
 //! that holds its manifest, configs and logs (this module), what each run's log says of
 //! it ([`status`]), and statistics over the replicas of each parameter point
-//! ([`ensemble`]). Every run is an ordinary `granlog run` of an ordinary config, so its
+//! ([`ensemble`]) and their pictures ([`render`]). Every run is an ordinary `granlog run` of an ordinary config, so its
 //! log is byte-identical to the same run launched by hand. Uses the config, the log
 //! reader and the analysis (statistics of one log).
 //!
@@ -16,6 +16,7 @@
 
 pub mod ensemble;
 pub mod plan;
+pub mod render;
 pub mod status;
 
 use std::path::{Path, PathBuf};

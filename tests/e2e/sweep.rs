@@ -264,6 +264,18 @@ fn a_sweep_runs_as_runs_by_hand_and_says_where_each_run_is() {
         csv.lines().count(),
         1 + e["temperature"].as_array().unwrap().len()
     );
+    let drawn = ok(&granlog(&["sweep", "render", "d"], &dir), "render");
+    for f in [
+        "temperature.png",
+        "temperature.svg",
+        "parameter.png",
+        "parameter.svg",
+    ] {
+        assert!(
+            drawn.contains(f) && dir.join("d/ensemble").join(f).metadata().unwrap().len() > 1000,
+            "{f}: {drawn}"
+        );
+    }
     let snaps = &e["snapshots"];
     assert_eq!(
         snaps.as_array().unwrap().len(),

@@ -89,6 +89,15 @@ enum SweepCommand {
         #[arg(long)]
         submit: bool,
     },
+    /// Pictures of the sweep: T(t) of every point with its error band, a2 and the
+    /// largest cluster against the varied parameter (PNG and SVG).
+    Render {
+        /// The sweep directory.
+        dir: PathBuf,
+        /// Where the pictures go [default: DIR/ensemble].
+        #[arg(long, short)]
+        out: Option<PathBuf>,
+    },
     /// Statistics over the replicas of each point: T(t) and the snapshot measures (a2,
     /// clusters) as mean ± standard error, written as tidy CSV and JSON.
     Stats {
@@ -129,6 +138,7 @@ pub fn sweep(args: SweepArgs) -> Result<Outcome> {
             submit,
         } => slurm(&dir, time, mem, partition, max_running, submit),
         SweepCommand::Stats { dir, out, json } => stats(&dir, out, json),
+        SweepCommand::Render { dir, out } => render(&dir, out),
     }
 }
 
@@ -634,5 +644,39 @@ fn stats(dir: &Path, out_dir: Option<PathBuf>, json: bool) -> Result<Outcome> {
         to.display()
     ));
     out::write(&s);
+    Ok(Outcome::Ok)
+}
+
+fn render(dir: &Path, out_dir: Option<PathBuf>) -> Result<Outcome> {
+    granlog::analysis::render::ensure_font()?;
+    let sweep = SweepDir::open(dir)?;
+    let e = ensemble(&sweep, |_, _| {})?;
+    let to = out_dir.unwrap_or_else(|| dir.join("ensemble"));
+    std::fs::create_dir_all(&to).map_err(|error| Error::Io {
+        path: to.clone(),
+        error,
+    })?;
+    let base = sweep.config(&sweep.runs[0])?;
+    let name = dir
+        .file_name()
+        .map_or("".into(), |n| n.to_string_lossy().to_string());
+    let mut title = format!(
+        "sweep {name}: {} runs, {} replicas per point",
+        sweep.runs.len(),
+        sweep.sweep.replicas
+    );
+    if !sweep.sweep.vary.contains_key("n") {
+        title.push_str(&format!(", N = {}", base.n));
+    }
+    let (files, notes) = granlog::sweep::render::render_ensemble(&e, &to, &title)?;
+    for n in notes {
+        say(&format!("sweep render: {n}"));
+    }
+    out::write(
+        &files
+            .iter()
+            .map(|f| format!("{}\n", f.display()))
+            .collect::<String>(),
+    );
     Ok(Outcome::Ok)
 }
