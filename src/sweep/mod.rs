@@ -92,9 +92,23 @@ impl SweepDir {
         for sub in ["configs", "logs"] {
             std::fs::create_dir_all(dir.join(sub)).map_err(io(&dir.join(sub)))?;
         }
+        // The configs without a sync each (10⁴ of them in a second, not in ten): each
+        // written under a partial name and renamed, so none is ever cut, and one that
+        // holds its text already is left alone. Their directory is synced once; the
+        // manifest, synced, comes last.
         for (run, config) in plan.runs.iter().zip(&plan.configs) {
             let text = config.to_json_pretty() + "\n";
-            write_whole(&dir.join(&run.config), true, text.as_bytes())?;
+            let path = dir.join(&run.config);
+            if std::fs::read(&path).is_ok_and(|old| old == text.as_bytes()) {
+                continue;
+            }
+            let partial = crate::output::partial_path(&path);
+            std::fs::write(&partial, &text)
+                .and_then(|()| std::fs::rename(&partial, &path))
+                .map_err(io(&path))?;
+        }
+        if let Ok(d) = std::fs::File::open(dir.join("configs")) {
+            let _ = d.sync_all();
         }
         write_whole(&dir.join(SWEEP_FILE), true, sweep_text.as_bytes())?;
         // The manifest last: a directory with a manifest has all its configs.

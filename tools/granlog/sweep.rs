@@ -278,47 +278,49 @@ fn run_all(sweep: &SweepDir, jobs: Option<usize>, force: bool, quiet: bool) -> R
     let exe = this_exe()?;
     let to_do = todo.len();
     let started = Instant::now();
-    let mut children: Vec<(usize, Child, Instant)> = Vec::new();
+    // Each child is waited for on a thread of its own, which reports its end here: a
+    // free slot is filled at once, not at the next poll.
+    let (ended_tx, ended) =
+        std::sync::mpsc::channel::<(usize, std::io::Result<std::process::ExitStatus>, Duration)>();
+    let mut running = 0usize;
     let (mut done, mut failed) = (0usize, Vec::new());
     let mut busy = Duration::ZERO;
     let mut last_line = Instant::now() - Duration::from_secs(10);
     loop {
-        while children.len() < jobs && !stop.load(Ordering::Relaxed) {
+        while running < jobs && !stop.load(Ordering::Relaxed) {
             let Some(i) = todo.pop_front() else { break };
-            let child = run_command(&exe, sweep, i)?
+            let mut child: Child = run_command(&exe, sweep, i)?
                 .stdout(Stdio::null())
                 .spawn()
                 .map_err(|error| Error::Io {
                     path: exe.clone(),
                     error,
                 })?;
-            children.push((i, child, Instant::now()));
+            let tx = ended_tx.clone();
+            let at = Instant::now();
+            std::thread::spawn(move || {
+                let status = child.wait();
+                let _ = tx.send((i, status, at.elapsed()));
+            });
+            running += 1;
         }
-        if children.is_empty() {
+        if running == 0 {
             break;
         }
-        let mut k = 0;
-        while k < children.len() {
-            match children[k].1.try_wait() {
-                Ok(Some(status)) => {
-                    let (i, _, at) = children.swap_remove(k);
-                    busy += at.elapsed();
-                    if status.success() {
-                        done += 1;
-                    } else {
-                        failed.push((i, status));
-                    }
-                }
-                Ok(None) => k += 1,
-                Err(error) => {
-                    return Err(Error::Io {
-                        path: exe.clone(),
-                        error,
-                    })
+        match ended.recv_timeout(Duration::from_millis(500)) {
+            Ok((i, status, took)) => {
+                running -= 1;
+                busy += took;
+                match status {
+                    Ok(s) if s.success() => done += 1,
+                    Ok(s) => failed.push((i, s.to_string())),
+                    Err(e) => failed.push((i, e.to_string())),
                 }
             }
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
         }
-        if !quiet && (last_line.elapsed() >= Duration::from_secs(1) || children.is_empty()) {
+        if !quiet && (last_line.elapsed() >= Duration::from_millis(500) || running == 0) {
             last_line = Instant::now();
             let finished = done + failed.len();
             let left = to_do - finished;
@@ -330,15 +332,13 @@ fn run_all(sweep: &SweepDir, jobs: Option<usize>, force: bool, quiet: bool) -> R
             use std::io::Write;
             let _ = write!(
                 std::io::stderr(),
-                "\rsweep: {}/{total} complete, {} running, {} failed, {} to start; {} elapsed, ETA {eta}   ",
+                "\rsweep: {}/{total} complete, {running} running, {} failed, {} to start; {} elapsed, ETA {eta}   ",
                 complete_before + done,
-                children.len(),
                 failed.len(),
                 todo.len(),
                 render_duration(started.elapsed().as_secs_f64()),
             );
         }
-        std::thread::sleep(Duration::from_millis(50));
     }
     if !quiet {
         say("");
