@@ -276,6 +276,15 @@ fn a_sweep_runs_as_runs_by_hand_and_says_where_each_run_is() {
             "{f}: {drawn}"
         );
     }
+    // `granlog render` of a sweep directory draws the same.
+    let drawn = ok(
+        &granlog(&["render", "d", "--out", "pictures"], &dir),
+        "render DIR",
+    );
+    assert!(
+        drawn.contains("temperature.png") && dir.join("pictures/parameter.svg").exists(),
+        "{drawn}"
+    );
     let snaps = &e["snapshots"];
     assert_eq!(
         snaps.as_array().unwrap().len(),

@@ -30,7 +30,7 @@ Marks without a snapshot and times past the end of the log are named in one warn
 on stderr each, and the rest is drawn; if nothing that was asked for is left, render \
 exits with status 2.")]
 pub struct RenderArgs {
-    /// The log.
+    /// The log (or a sweep directory: its ensemble's pictures, as `granlog sweep render`).
     log: PathBuf,
     /// Directory for the pictures (created if missing).
     #[arg(long, short, value_name = "DIR")]
@@ -72,6 +72,9 @@ pub struct RenderArgs {
 pub fn render(args: RenderArgs) -> Result<Outcome> {
     if !(100..=8000).contains(&args.size) {
         return Err(Error::argument("size", "must lie in [100, 8000] pixels"));
+    }
+    if args.log.join(granlog::sweep::MANIFEST).is_file() {
+        return crate::sweep::render(&args.log, Some(args.out));
     }
     granlog::analysis::render::ensure_font()?;
     let mut progress = PassProgress::new();

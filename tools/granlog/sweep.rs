@@ -647,7 +647,7 @@ fn stats(dir: &Path, out_dir: Option<PathBuf>, json: bool) -> Result<Outcome> {
     Ok(Outcome::Ok)
 }
 
-fn render(dir: &Path, out_dir: Option<PathBuf>) -> Result<Outcome> {
+pub fn render(dir: &Path, out_dir: Option<PathBuf>) -> Result<Outcome> {
     granlog::analysis::render::ensure_font()?;
     let sweep = SweepDir::open(dir)?;
     let e = ensemble(&sweep, |_, _| {})?;
