@@ -1497,7 +1497,7 @@ type TheoryCurve = fn(&crate::analysis::stats::TemperaturePoint) -> Option<f64>;
 /// late-time solution.
 fn plot_temperature<DB: DrawingBackend>(area: &Area<DB>, s: &Stats, px: Px) -> Drawn {
     let e = one_line;
-    let (_, desc, ticks, legend) = px.fonts();
+    let (_, _, _, legend) = px.fonts();
     let params = params_line(&s.config);
     let body = plot_title(area, &["Temperature against time", &params], px)?;
     let pts: Vec<_> = s.temperature.iter().filter(|p| p.t > 0.0).collect();
@@ -1506,23 +1506,7 @@ fn plot_temperature<DB: DrawingBackend>(area: &Area<DB>, s: &Stats, px: Px) -> D
         .iter()
         .flat_map(|p| [Some(p.temperature), p.ode, p.late_time]);
     let y = LogAxis::around(values.flatten(), 1.5);
-    let mut chart = ChartBuilder::on(&body)
-        .margin(px.n(12))
-        .margin_right(px.n(30))
-        .x_label_area_size(px.n(60))
-        .y_label_area_size(px.n(80))
-        .build_cartesian_2d(x.coord(), y.coord())
-        .map_err(e)?;
-    chart
-        .configure_mesh()
-        .x_desc("time t  [σ (m/T₀)^½]")
-        .y_desc("T / T₀")
-        .label_style(font(ticks))
-        .axis_desc_style(font(desc))
-        .x_label_formatter(&|v| x.label(*v))
-        .y_label_formatter(&|v| y.label(*v))
-        .draw()
-        .map_err(e)?;
+    let mut chart = temperature_chart(&body, &x, &y, px)?;
     // The simulation first and thick, the theory dashed over it: where they agree the
     // dashes lie on the black line.
     chart
@@ -1559,6 +1543,36 @@ fn plot_temperature<DB: DrawingBackend>(area: &Area<DB>, s: &Stats, px: Px) -> D
     }
     // Lower left: T falls from T₀ at the top left, so that corner is empty.
     legend_in_corner(area, chart.plotting_area(), &entries, legend, px)
+}
+
+/// The log–log chart of T(t) (of one run, or of an ensemble) on `body`: the axes `x` and
+/// `y`, their names and ticks drawn.
+fn temperature_chart<'a, DB: DrawingBackend>(
+    body: &'a Area<DB>,
+    x: &LogAxis,
+    y: &LogAxis,
+    px: Px,
+) -> std::result::Result<LogLogChart<'a, DB>, String> {
+    let e = one_line;
+    let (_, desc, ticks, _) = px.fonts();
+    let mut chart = ChartBuilder::on(body)
+        .margin(px.n(12))
+        .margin_right(px.n(30))
+        .x_label_area_size(px.n(60))
+        .y_label_area_size(px.n(80))
+        .build_cartesian_2d(x.coord(), y.coord())
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("time t  [σ (m/T₀)^½]")
+        .y_desc("T / T₀")
+        .label_style(font(ticks))
+        .axis_desc_style(font(desc))
+        .x_label_formatter(&|v| x.label(*v))
+        .y_label_formatter(&|v| y.label(*v))
+        .draw()
+        .map_err(e)?;
+    Ok(chart)
 }
 
 /// A chart with logarithmic axes.
@@ -2204,7 +2218,7 @@ fn plot_bands<DB: DrawingBackend>(
     px: Px,
 ) -> Drawn {
     let e = one_line;
-    let (_, desc, ticks, legend) = px.fonts();
+    let (_, _, _, legend) = px.fonts();
     let body = plot_title(area, title, px)?;
     let pts = || {
         series
@@ -2213,23 +2227,7 @@ fn plot_bands<DB: DrawingBackend>(
     };
     let x = LogAxis::around(pts().map(|p| p.0), 1.5);
     let y = LogAxis::around(pts().map(|p| p.1), 1.5);
-    let mut chart = ChartBuilder::on(&body)
-        .margin(px.n(12))
-        .margin_right(px.n(30))
-        .x_label_area_size(px.n(60))
-        .y_label_area_size(px.n(80))
-        .build_cartesian_2d(x.coord(), y.coord())
-        .map_err(e)?;
-    chart
-        .configure_mesh()
-        .x_desc("time t  [σ (m/T₀)^½]")
-        .y_desc("T / T₀")
-        .label_style(font(ticks))
-        .axis_desc_style(font(desc))
-        .x_label_formatter(&|v| x.label(*v))
-        .y_label_formatter(&|v| y.label(*v))
-        .draw()
-        .map_err(e)?;
+    let mut chart = temperature_chart(&body, &x, &y, px)?;
     let mut entries = Vec::new();
     for (k, s) in series.iter().enumerate() {
         let colour = PALETTE[k % PALETTE.len()];

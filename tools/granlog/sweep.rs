@@ -577,7 +577,11 @@ fn slurm(
     Ok(Outcome::Ok)
 }
 
-fn stats(dir: &Path, out_dir: Option<PathBuf>, json: bool) -> Result<Outcome> {
+/// The sweep in `dir`, its ensemble statistics, and the folder they go to (made).
+fn ensemble_in(
+    dir: &Path,
+    out_dir: Option<PathBuf>,
+) -> Result<(SweepDir, granlog::sweep::ensemble::Ensemble, PathBuf)> {
     let sweep = SweepDir::open(dir)?;
     let e = ensemble(&sweep, |_, _| {})?;
     let to = out_dir.unwrap_or_else(|| dir.join("ensemble"));
@@ -585,6 +589,11 @@ fn stats(dir: &Path, out_dir: Option<PathBuf>, json: bool) -> Result<Outcome> {
         path: to.clone(),
         error,
     })?;
+    Ok((sweep, e, to))
+}
+
+fn stats(dir: &Path, out_dir: Option<PathBuf>, json: bool) -> Result<Outcome> {
+    let (_, e, to) = ensemble_in(dir, out_dir)?;
     write_whole(
         &to.join("temperature.csv"),
         true,
@@ -649,13 +658,7 @@ fn stats(dir: &Path, out_dir: Option<PathBuf>, json: bool) -> Result<Outcome> {
 
 pub fn render(dir: &Path, out_dir: Option<PathBuf>) -> Result<Outcome> {
     granlog::analysis::render::ensure_font()?;
-    let sweep = SweepDir::open(dir)?;
-    let e = ensemble(&sweep, |_, _| {})?;
-    let to = out_dir.unwrap_or_else(|| dir.join("ensemble"));
-    std::fs::create_dir_all(&to).map_err(|error| Error::Io {
-        path: to.clone(),
-        error,
-    })?;
+    let (sweep, e, to) = ensemble_in(dir, out_dir)?;
     let base = sweep.config(&sweep.runs[0])?;
     let name = dir
         .file_name()
