@@ -104,7 +104,7 @@ pub struct TemperatureRow {
     /// Simulated time.
     pub t: f64,
     /// Replicas averaged.
-    pub n: u64,
+    pub replicas: u64,
     /// Temperature.
     pub temperature: Estimate,
     /// Collisions per particle, 2C/N.
@@ -119,7 +119,7 @@ pub struct SnapshotRow {
     /// Snapshot index (mark k: 2C/N ≈ k × `snapshot_every_cpp`).
     pub snapshot: u64,
     /// Replicas averaged.
-    pub n: u64,
+    pub replicas: u64,
     /// Its time.
     pub t: Estimate,
     /// Its collisions per particle.
@@ -239,7 +239,7 @@ pub fn ensemble(sweep: &SweepDir, mut progress: impl FnMut(usize, usize)) -> Res
                 out.temperature.push(TemperatureRow {
                     point,
                     t: f64::from_bits(*bits),
-                    n: t.count(),
+                    replicas: t.count(),
                     temperature: t.into(),
                     cpp: c.into(),
                 });
@@ -249,7 +249,7 @@ pub fn ensemble(sweep: &SweepDir, mut progress: impl FnMut(usize, usize)) -> Res
             out.snapshots.push(SnapshotRow {
                 point,
                 snapshot: *index,
-                n: v.a2.count(),
+                replicas: v.a2.count(),
                 t: (&v.t).into(),
                 cpp: (&v.cpp).into(),
                 a2: (&v.a2).into(),
@@ -283,11 +283,23 @@ fn est(e: &Estimate) -> String {
     format!("{},{}", cell(e.mean), e.se.map_or(String::new(), cell))
 }
 
+/// A CSV field: as it is, or quoted (with its quotes doubled) when it holds a comma, a
+/// quote or a line break.
+fn csv_field(text: &str) -> String {
+    if text.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", text.replace('"', "\"\""))
+    } else {
+        text.to_string()
+    }
+}
+
+/// The varied parameters' cells: strings as they are, other values as JSON (an object
+/// value quoted, so that it reads back).
 fn param_cells(keys: &[String], params: &BTreeMap<String, Value>) -> String {
     keys.iter()
         .map(|k| match params.get(k) {
-            Some(Value::String(s)) => s.replace([',', '\n'], " "),
-            Some(v) => v.to_string().replace([',', '\n'], " "),
+            Some(Value::String(s)) => csv_field(s),
+            Some(v) => csv_field(&v.to_string()),
             None => String::new(),
         })
         .collect::<Vec<_>>()
@@ -298,14 +310,21 @@ impl Ensemble {
     /// The temperature table as tidy CSV: the varied parameters, then `point, t, n,
     /// temperature, temperature_se, cpp, cpp_se`; one row per point and time.
     pub fn temperature_csv(&self) -> String {
-        let mut s = self.header(&["t", "n", "temperature", "temperature_se", "cpp", "cpp_se"]);
+        let mut s = self.header(&[
+            "t",
+            "replicas",
+            "temperature",
+            "temperature_se",
+            "cpp",
+            "cpp_se",
+        ]);
         for r in &self.temperature {
             let p = &self.points[r.point];
             s.push_str(&format!(
                 "{}{},{},{},{}\n",
                 self.lead(p),
                 cell(r.t),
-                r.n,
+                r.replicas,
                 est(&r.temperature),
                 est(&r.cpp)
             ));
@@ -328,7 +347,7 @@ impl Ensemble {
             });
         let mut names: Vec<String> = [
             "snapshot",
-            "n",
+            "replicas",
             "t",
             "t_se",
             "cpp",
@@ -357,7 +376,7 @@ impl Ensemble {
                 "{}{},{},{},{},{},{},{},{}",
                 self.lead(p),
                 r.snapshot,
-                r.n,
+                r.replicas,
                 est(&r.t),
                 est(&r.cpp),
                 est(&r.a2),
@@ -381,7 +400,7 @@ impl Ensemble {
     }
 
     fn header(&self, rest: &[&str]) -> String {
-        let mut cols: Vec<String> = self.keys.clone();
+        let mut cols: Vec<String> = self.keys.iter().map(|k| csv_field(k)).collect();
         cols.push("point".into());
         cols.extend(rest.iter().map(|s| s.to_string()));
         cols.join(",") + "\n"

@@ -73,8 +73,14 @@ impl SweepDir {
         let sweep_text =
             serde_json::to_string_pretty(&plan.sweep).expect("a sweep serialises") + "\n";
         let at = dir.join(MANIFEST);
+        // The Slurm settings change no run: a sweep planned again with other ones is
+        // the same sweep (its sweep.json takes the new settings).
+        let runs_of = |s: &SweepFile| SweepFile {
+            slurm: None,
+            ..s.clone()
+        };
         let same_sweep = match SweepFile::from_file(&dir.join(SWEEP_FILE)) {
-            Ok(old) => old == plan.sweep,
+            Ok(old) => runs_of(&old) == runs_of(&plan.sweep),
             Err(_) => true, // no sweep file yet: the manifest decides
         };
         match std::fs::read_to_string(&at) {

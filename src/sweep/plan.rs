@@ -46,6 +46,45 @@ pub struct SlurmSettings {
     pub max_running: Option<u32>,
 }
 
+impl SlurmSettings {
+    /// Checks each setting is one Slurm reads (and one an `#SBATCH` line can hold).
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        let ok = |v: &Option<String>, allowed: &dyn Fn(char) -> bool| {
+            v.as_ref()
+                .is_none_or(|v| !v.is_empty() && v.chars().all(allowed))
+        };
+        if !ok(&self.time, &|c| c.is_ascii_digit() || ":-".contains(c)) {
+            return Err(format!(
+                "slurm.time: '{}' is not a Slurm time (MM, HH:MM:SS, D-HH, …)",
+                self.time.as_deref().unwrap_or("")
+            ));
+        }
+        let mem = self.mem.as_deref().unwrap_or("1");
+        let digits = mem.trim_end_matches(['K', 'M', 'G', 'T']);
+        if mem.is_empty()
+            || digits.is_empty()
+            || !digits.chars().all(|c| c.is_ascii_digit())
+            || mem.len() > digits.len() + 1
+        {
+            return Err(format!(
+                "slurm.mem: '{mem}' is not a Slurm memory size (500M, 2G, …)"
+            ));
+        }
+        if !ok(&self.partition, &|c| {
+            c.is_ascii_alphanumeric() || "-_.,".contains(c)
+        }) {
+            return Err(format!(
+                "slurm.partition: '{}' is not a partition name",
+                self.partition.as_deref().unwrap_or("")
+            ));
+        }
+        if self.max_running == Some(0) {
+            return Err("slurm.max_running: must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
 /// A sweep file, as written.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -185,6 +224,9 @@ impl SweepFile {
         if self.replicas == 0 {
             return Err(sweep_error(source, "replicas: must be at least 1"));
         }
+        if let Some(slurm) = &self.slurm {
+            slurm.validate().map_err(|m| sweep_error(source, m))?;
+        }
         let axes = self.axes(source)?;
         let points = axes
             .iter()
@@ -248,14 +290,13 @@ impl SweepFile {
                     format!("{point_label}_seed~{seed}")
                 };
                 let index = runs.len();
-                let config =
-                    Config::from_json(&with_seed.to_string(), &format!("run {index} ({name})"))
-                        .and_then(|c| c.validate().map(|()| c));
+                let config = Config::from_json(&with_seed.to_string(), "")
+                    .and_then(|c| c.validate().map(|()| c));
                 match config {
                     Ok(c) => configs.push(c),
                     Err(e) => {
                         if replica == 0 {
-                            bad.push(format!("point {point} ({point_label}): {e}"));
+                            bad.push((point, point_label.clone(), point_problem(&e)));
                         }
                         continue;
                     }
@@ -284,9 +325,18 @@ impl SweepFile {
             }
         }
         if !bad.is_empty() {
+            // The same problem at every point is the base's (or the vary's), said once.
+            let problems =
+                if bad.len() == points && points > 1 && bad.iter().all(|b| b.2 == bad[0].2) {
+                    vec![format!("every point: {}", bad[0].2)]
+                } else {
+                    bad.iter()
+                        .map(|(point, label, why)| format!("point {point} ({label}): {why}"))
+                        .collect()
+                };
             return Err(Error::Sweep {
                 source: source.to_string(),
-                problems: bad,
+                problems,
             });
         }
         Ok(Plan {
@@ -294,6 +344,21 @@ impl SweepFile {
             runs,
             configs,
         })
+    }
+}
+
+/// What is wrong with a point's config, without the position in the JSON text granlog
+/// made of it (not the user's file).
+fn point_problem(e: &Error) -> String {
+    match e {
+        Error::ConfigParse { message, .. } => {
+            let m = match message.rfind(" at line ") {
+                Some(k) => &message[..k],
+                None => message.as_str(),
+            };
+            format!("invalid config: {m}")
+        }
+        e => e.to_string(),
     }
 }
 
@@ -339,7 +404,9 @@ fn values_of(key: &str, spec: &Value) -> std::result::Result<Vec<Value>, String>
                     } else {
                         k as f64 / (n - 1) as f64
                     };
-                    let x = if k + 1 == n {
+                    let x = if n == 1 {
+                        from
+                    } else if k + 1 == n {
                         to
                     } else if log {
                         from * (to / from).powf(s)

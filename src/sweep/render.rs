@@ -94,7 +94,7 @@ pub fn render_ensemble(
     let mut a2: BTreeMap<(String, u64), BandSeries> = BTreeMap::new();
     let mut cluster: BTreeMap<(String, u64), BandSeries> = BTreeMap::new();
     for r in &e.snapshots {
-        if r.snapshot == 0 || r.n == 0 {
+        if r.snapshot == 0 || r.replicas == 0 {
             continue; // the initial state: the same for every point
         }
         let p = &e.points[r.point];

@@ -127,21 +127,33 @@ fn classify(log: &Path, config: &Config) -> (State, String) {
         Ok((None, _)) => (State::Failed, "its log has no start message".into()),
         Ok((Some(recorded), _)) if &recorded != config => (
             State::Stale,
-            "its log records another config than the manifest's (left as it is)".into(),
+            "its log is of another config than its config file's (left as it is)".into(),
         ),
         Ok((Some(_), None)) => (State::Failed, "its log has no end message".into()),
         Ok((Some(_), Some(end))) if !finished(end.stop_reason) => (
             State::Failed,
             format!(
-                "its log ended {:?} at 2C/N = {:.4}",
-                end.stop_reason,
+                "its log ended {} at 2C/N = {:.4}",
+                reason(end.stop_reason),
                 cpp(config, &end)
             ),
         ),
         Ok((Some(_), Some(end))) => (
             State::Complete,
-            format!("{:?} at 2C/N = {:.4}", end.stop_reason, cpp(config, &end)),
+            format!(
+                "{} at 2C/N = {:.4}",
+                reason(end.stop_reason),
+                cpp(config, &end)
+            ),
         ),
+    }
+}
+
+/// A stop reason as the log writes it (`collisions_per_particle`, `interrupted`).
+fn reason(r: StopReason) -> String {
+    match serde_json::to_value(r) {
+        Ok(serde_json::Value::String(s)) => s,
+        _ => format!("{r:?}"),
     }
 }
 
@@ -187,11 +199,20 @@ fn recorded(log: &Path) -> Result<(Option<Config>, Option<RunEnd>)> {
     Ok((config, end))
 }
 
-/// Every run's status, in index order, with each run's planned config.
+/// Every run's status, in index order, with each run's planned config (a run whose
+/// config file cannot be read is failed, and says why: plan the sweep again).
 pub fn sweep_status(sweep: &SweepDir) -> Result<Vec<RunStatus>> {
-    sweep
+    Ok(sweep
         .runs
         .iter()
-        .map(|r| Ok(run_status(sweep, r, &sweep.config(r)?)))
-        .collect()
+        .map(|r| match sweep.config(r) {
+            Ok(c) => run_status(sweep, r, &c),
+            Err(e) => RunStatus {
+                index: r.index,
+                name: r.name.clone(),
+                state: State::Failed,
+                detail: format!("its config cannot be read ({e}): plan the sweep again"),
+            },
+        })
+        .collect())
 }

@@ -191,7 +191,16 @@ fn a_sweep_runs_as_runs_by_hand_and_says_where_each_run_is() {
     )
     .unwrap();
     assert_eq!(states(&dir)[0], "stale");
+    // ... and does not keep the runs beside it from running.
+    let log5 = dir.join(format!("d/{}", rows[5]["log"].as_str().unwrap()));
+    std::fs::remove_file(&log5).unwrap();
     let o = granlog(&["sweep", "run", "d"], &dir);
+    assert_eq!(states(&dir)[5], "complete", "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("1 stale run left as it is, logs of another config"),
+        "{}",
+        stderr(&o)
+    );
     assert!(
         !o.status.success() && stderr(&o).contains("--force"),
         "{}",
@@ -254,12 +263,12 @@ fn a_sweep_runs_as_runs_by_hand_and_says_where_each_run_is() {
             (got - se).abs() <= 1e-9 * mean,
             "t = {t}: se {got} against {se}"
         );
-        assert_eq!(r["n"], 3);
+        assert_eq!(r["replicas"], 3);
     }
     let csv = std::fs::read_to_string(dir.join("d/ensemble/temperature.csv")).unwrap();
-    assert!(
-        csv.starts_with("restitution.eps_star,point,t,n,temperature,temperature_se,cpp,cpp_se\n")
-    );
+    assert!(csv.starts_with(
+        "restitution.eps_star,point,t,replicas,temperature,temperature_se,cpp,cpp_se\n"
+    ));
     assert_eq!(
         csv.lines().count(),
         1 + e["temperature"].as_array().unwrap().len()
@@ -340,4 +349,57 @@ fn bad_sweeps_are_refused_before_anything_runs() {
     std::fs::write(dir.join("t.json"), r#"{"base": {"n": 60}}"#).unwrap();
     let o = granlog(&["sweep", "plan", "t.json", "--out", "e"], &dir);
     crate::common::assert_refused(&o, "another sweep into the directory");
+}
+
+#[test]
+fn a_signal_to_sweep_run_interrupts_its_runs_cleanly() {
+    let dir = temp_dir("sweep-signal");
+    std::fs::write(
+        dir.join("long.json"),
+        r#"{"base": {"n": 3000, "stop": {"until_cpp": 1e7}}, "vary": {"eta": [0.1, 0.2]}}"#,
+    )
+    .unwrap();
+    ok(
+        &granlog(&["sweep", "plan", "long.json", "--out", "d"], &dir),
+        "plan",
+    );
+    let sweep = Command::new(env!("CARGO_BIN_EXE_granlog"))
+        .args(["sweep", "run", "d", "--jobs", "2", "-q"])
+        .current_dir(&*dir)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    while states(&dir) != ["running", "running"] {
+        assert!(
+            started.elapsed().as_secs() < 20,
+            "the runs never ran: {:?}",
+            states(&dir)
+        );
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    // SIGINT to the sweep process alone (not its group, as `kill PID` does): the runs
+    // are told, and end at once with finalized logs.
+    let sent = Command::new("kill")
+        .args(["-INT", &sweep.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(sent.success());
+    let signalled = std::time::Instant::now();
+    let out = sweep.wait_with_output().unwrap();
+    assert!(signalled.elapsed().as_secs() < 10, "the runs went on");
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let st = status_json(&dir);
+    for r in st["runs"].as_array().unwrap() {
+        assert_eq!(r["state"], "failed", "{st}");
+        assert!(
+            r["detail"].as_str().unwrap().contains("ended interrupted"),
+            "{st}"
+        );
+    }
 }

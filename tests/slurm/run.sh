@@ -123,7 +123,7 @@ echo "tests/slurm: killed task ${job}_${victim} mid-run"
 wait_for "$job" 300
 if "$g" sweep status slurm-sweep > status.txt; then fail "status says complete after a killed task"; fi
 # (killed outright, or ended by the SIGTERM Slurm sends the job's other processes)
-grep -Eq "^ +$victim +failed .*(killed|Interrupted)" status.txt || fail "status: $(cat status.txt)"
+grep -Eq "^ +$victim +failed .*(killed|interrupted)" status.txt || fail "status: $(cat status.txt)"
 grep -q "6 runs: 5 complete, 1 failed" status.txt || fail "status: $(cat status.txt)"
 
 job2=$("$g" sweep slurm slurm-sweep --submit)

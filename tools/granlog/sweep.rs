@@ -6,7 +6,7 @@
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -148,9 +148,10 @@ fn plan(file: &Path, dir: &Path) -> Result<Outcome> {
     let points = plan.runs.iter().map(|r| r.point).max().map_or(0, |p| p + 1);
     SweepDir::write(&plan, dir)?;
     out::write(&format!(
-        "planned {} runs ({points} points × {} replicas) in {}\nrun them: granlog sweep run {}   (or: granlog sweep slurm {} --submit)\n",
-        plan.runs.len(),
-        sweep.replicas,
+        "planned {} ({} × {}) in {}\nrun them: granlog sweep run {}   (or: granlog sweep slurm {} --submit)\n",
+        plural(plan.runs.len(), "run"),
+        plural(points, "point"),
+        plural(sweep.replicas as usize, "replica"),
         dir.display(),
         dir.display(),
         dir.display()
@@ -183,7 +184,8 @@ fn run_command(exe: &Path, sweep: &SweepDir, index: usize) -> Result<Command> {
 /// `force`), else `granlog run` in this process's place (its exit code is ours).
 fn run_one(sweep: &SweepDir, index: usize, force: bool) -> Result<Outcome> {
     let run = sweep.run(index)?;
-    let st = run_status(sweep, run, &sweep.config(run)?);
+    let config = sweep.config(run)?;
+    let st = run_status(sweep, run, &config);
     match st.state {
         State::Complete => {
             say(&format!(
@@ -219,21 +221,38 @@ fn run_one(sweep: &SweepDir, index: usize, force: bool) -> Result<Outcome> {
             path: exe.clone(),
             error,
         })?;
+    // What the run's log says decides, not its exit code: a run the physics ended
+    // (inelastic collapse) exits 2 with a complete log.
+    let after = run_status(sweep, run, &config);
     match status.code() {
-        Some(0) => Ok(Outcome::Ok),
+        _ if after.state == State::Complete => Ok(Outcome::Ok),
         Some(c) if c == 130 || c == 143 => Ok(Outcome::Interrupted(c as u8)),
         _ => Err(Error::Child {
             command: format!("granlog run --config {}", sweep.config_path(run).display()),
-            message: format!("run {index} ({}) failed ({status})", run.name),
+            message: format!(
+                "run {index} ({}) failed ({status}): {}",
+                run.name, after.detail
+            ),
         }),
     }
 }
 
-/// Every run to do, `jobs` at a time, with a progress line.
+fn plural(n: usize, one: &str) -> String {
+    if n == 1 {
+        format!("1 {one}")
+    } else {
+        format!("{n} {one}s")
+    }
+}
+
+/// Every run to do, `jobs` at a time, with a progress line on a terminal.
 fn run_all(sweep: &SweepDir, jobs: Option<usize>, force: bool, quiet: bool) -> Result<Outcome> {
-    let jobs = jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-        .max(1);
+    use std::io::IsTerminal;
+    use std::os::unix::process::CommandExt;
+    if jobs == Some(0) {
+        return Err(Error::argument("jobs", "must be at least 1"));
+    }
+    let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let statuses = sweep_status(sweep)?;
     let complete_before = statuses
         .iter()
@@ -243,17 +262,6 @@ fn run_all(sweep: &SweepDir, jobs: Option<usize>, force: bool, quiet: bool) -> R
         .iter()
         .filter(|s| s.state == State::Stale)
         .collect();
-    if !stale.is_empty() && !force {
-        return Err(Error::argument(
-            "force",
-            format!(
-                "{} runs have a log of another config (first: run {} {}); pass --force to overwrite them",
-                stale.len(),
-                stale[0].index,
-                stale[0].name
-            ),
-        ));
-    }
     let running = statuses
         .iter()
         .filter(|s| s.state == State::Running)
@@ -264,63 +272,79 @@ fn run_all(sweep: &SweepDir, jobs: Option<usize>, force: bool, quiet: bool) -> R
         .map(|s| s.index)
         .collect();
     let total = sweep.runs.len();
+    let stale_note =
+        || {
+            if !stale.is_empty() && !force {
+                say(&format!(
+                "sweep: {} {}, logs of another config (first: run {} {}); --force overwrites them",
+                plural(stale.len(), "stale run"),
+                if stale.len() == 1 { "left as it is" } else { "left as they are" },
+                stale[0].index,
+                stale[0].name
+            ));
+            }
+        };
     if todo.is_empty() {
         say(&format!(
             "sweep {}: {complete_before} of {total} runs complete, {running} running elsewhere: nothing to run",
             sweep.dir.display()
         ));
-        return Ok(Outcome::Ok);
+        stale_note();
+        return Ok(if stale.is_empty() || force {
+            Outcome::Ok
+        } else {
+            Outcome::Failed
+        });
     }
-    let stop = Arc::new(AtomicBool::new(false));
+    // A signal to this process is passed on to the runs (each in a process group of its
+    // own, so that a terminal's Ctrl-C reaches them once, through us): they end cleanly,
+    // their logs finalized as interrupted; no new run starts.
+    let signal = Arc::new(std::sync::atomic::AtomicUsize::new(0));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        let _ = signal_hook::flag::register(sig, Arc::clone(&stop));
+        let _ = signal_hook::flag::register_usize(sig, Arc::clone(&signal), sig as usize);
     }
+    let progress = !quiet && std::io::stderr().is_terminal();
     let exe = this_exe()?;
     let to_do = todo.len();
     let started = Instant::now();
     // Each child is waited for on a thread of its own, which reports its end here: a
     // free slot is filled at once, not at the next poll.
-    let (ended_tx, ended) =
-        std::sync::mpsc::channel::<(usize, std::io::Result<std::process::ExitStatus>, Duration)>();
-    let mut running = 0usize;
+    let (ended_tx, ended) = std::sync::mpsc::channel::<(usize, Duration)>();
+    let mut children: std::collections::BTreeMap<usize, u32> = Default::default();
     let (mut done, mut failed) = (0usize, Vec::new());
     let mut busy = Duration::ZERO;
+    let mut forwarded = 0usize;
     let mut last_line = Instant::now() - Duration::from_secs(10);
     loop {
-        while running < jobs && !stop.load(Ordering::Relaxed) {
+        let sig = signal.load(Ordering::Relaxed);
+        if sig != 0 && forwarded != sig {
+            forwarded = sig;
+            for &pid in children.values() {
+                // SAFETY: kill(2) on the pid of a child we started and have not reaped.
+                unsafe {
+                    libc::kill(pid as libc::pid_t, sig as libc::c_int);
+                }
+            }
+        }
+        while children.len() < jobs && sig == 0 {
             let Some(i) = todo.pop_front() else { break };
             let mut child: Child = run_command(&exe, sweep, i)?
                 .stdout(Stdio::null())
+                .process_group(0)
                 .spawn()
                 .map_err(|error| Error::Io {
                     path: exe.clone(),
                     error,
                 })?;
+            children.insert(i, child.id());
             let tx = ended_tx.clone();
             let at = Instant::now();
             std::thread::spawn(move || {
-                let status = child.wait();
-                let _ = tx.send((i, status, at.elapsed()));
+                let _ = child.wait();
+                let _ = tx.send((i, at.elapsed()));
             });
-            running += 1;
         }
-        if running == 0 {
-            break;
-        }
-        match ended.recv_timeout(Duration::from_millis(500)) {
-            Ok((i, status, took)) => {
-                running -= 1;
-                busy += took;
-                match status {
-                    Ok(s) if s.success() => done += 1,
-                    Ok(s) => failed.push((i, s.to_string())),
-                    Err(e) => failed.push((i, e.to_string())),
-                }
-            }
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
-            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
-        }
-        if !quiet && (last_line.elapsed() >= Duration::from_millis(500) || running == 0) {
+        if progress && (last_line.elapsed() >= Duration::from_millis(500) || children.is_empty()) {
             last_line = Instant::now();
             let finished = done + failed.len();
             let left = to_do - finished;
@@ -332,30 +356,54 @@ fn run_all(sweep: &SweepDir, jobs: Option<usize>, force: bool, quiet: bool) -> R
             use std::io::Write;
             let _ = write!(
                 std::io::stderr(),
-                "\rsweep: {}/{total} complete, {running} running, {} failed, {} to start; {} elapsed, ETA {eta}   ",
+                "\rsweep: {}/{total} complete, {} running, {} failed, {} to start; {} elapsed, ETA {eta}   ",
                 complete_before + done,
+                children.len(),
                 failed.len(),
                 todo.len(),
                 render_duration(started.elapsed().as_secs_f64()),
             );
         }
+        if children.is_empty() {
+            break;
+        }
+        match ended.recv_timeout(Duration::from_millis(200)) {
+            Ok((i, took)) => {
+                children.remove(&i);
+                busy += took;
+                // The log decides (a run the physics ended exits 2, its log complete).
+                let run = &sweep.runs[i];
+                let st = sweep
+                    .config(run)
+                    .map(|c| run_status(sweep, run, &c))
+                    .map_err(|e| e.to_string());
+                match st {
+                    Ok(st) if st.state == State::Complete => done += 1,
+                    Ok(st) => failed.push((i, st.detail)),
+                    Err(e) => failed.push((i, e)),
+                }
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+        }
     }
-    if !quiet {
+    if progress {
         say("");
     }
-    for (i, status) in &failed {
+    for (i, why) in &failed {
         say(&format!(
-            "sweep: run {i} ({}) failed ({status})",
+            "sweep: run {i} ({}) failed: {why}",
             sweep.runs[*i].name
         ));
     }
-    let outcome = if stop.load(Ordering::Relaxed) {
+    let sig = signal.load(Ordering::Relaxed);
+    let outcome = if sig != 0 {
         say(&format!(
-            "sweep: stopped by a signal; {} runs not started (run again to do them)",
-            todo.len()
+            "sweep: stopped by a signal; the runs in progress were interrupted, {} not started (run again to do them)",
+            plural(todo.len(), "run")
         ));
-        Outcome::Interrupted(130)
-    } else if failed.is_empty() {
+        Outcome::Interrupted(128 + sig as u8)
+    } else if failed.is_empty() && (stale.is_empty() || force) {
         Outcome::Ok
     } else {
         Outcome::Failed
@@ -367,6 +415,7 @@ fn run_all(sweep: &SweepDir, jobs: Option<usize>, force: bool, quiet: bool) -> R
         failed.len(),
         render_duration(started.elapsed().as_secs_f64())
     ));
+    stale_note();
     Ok(outcome)
 }
 
@@ -483,19 +532,31 @@ fn slurm(
     let mem = mem.or(settings.mem);
     let partition = partition.or(settings.partition);
     let max_running = max_running.or(settings.max_running);
-    for (name, v) in [("time", &time), ("mem", &mem), ("partition", &partition)] {
-        if let Some(v) = v {
-            if v.is_empty()
-                || !v
-                    .chars()
-                    .all(|c| c.is_ascii_alphanumeric() || ":-_.,".contains(c))
-            {
-                return Err(Error::argument(
-                    name,
-                    format!("'{v}' is not a Slurm {name}"),
-                ));
-            }
-        }
+    let settings = granlog::sweep::SlurmSettings {
+        time,
+        mem,
+        partition,
+        max_running,
+    };
+    settings.validate().map_err(|m| {
+        // "slurm.max_running: …" is the flag --max-running's problem.
+        let (key, why) = m.split_once(": ").unwrap_or(("slurm", m.as_str()));
+        Error::argument(&key.trim_start_matches("slurm.").replace('_', "-"), why)
+    })?;
+    let granlog::sweep::SlurmSettings {
+        time,
+        mem,
+        partition,
+        max_running,
+    } = settings;
+    if dir.to_string_lossy().contains(char::is_whitespace) {
+        return Err(Error::argument(
+            "dir",
+            format!(
+                "{} has a space in its path, which an #SBATCH line cannot hold: move the sweep",
+                dir.display()
+            ),
+        ));
     }
     let exe = std::fs::canonicalize(this_exe()?).map_err(|error| Error::Io {
         path: "granlog".into(),

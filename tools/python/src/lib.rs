@@ -241,14 +241,33 @@ fn stats(
     bins_per_decade: u32,
     marks_cpp: Vec<f64>,
 ) -> PyResult<String> {
+    if bins_per_decade == 0 || bins_per_decade > 1000 {
+        return Err(PyValueError::new_err(format!(
+            "bins_per_decade: must lie in [1, 1000], got {bins_per_decade}"
+        )));
+    }
     let options = StatsOptions {
         bins_per_decade,
-        marks_cpp,
+        marks_cpp: marks_cpp.clone(),
         ..StatsOptions::default()
     };
     let s = py
         .detach(|| log_stats(&path, &options, |_| {}))
         .map_err(py_err)?;
+    // As `granlog stats --marks`: marks that no snapshot answers are an error.
+    if !marks_cpp.is_empty() {
+        let tolerance = granlog::analysis::stats::mark_tolerance(&s.config);
+        let missing = granlog::analysis::stats::unmatched_marks(&marks_cpp, &s.snapshot_cpp, tolerance);
+        if missing.len() == marks_cpp.len() {
+            let list = |v: &[f64]| v.iter().map(|x| format!("{x}")).collect::<Vec<_>>().join(", ");
+            return Err(LogError::new_err(format!(
+                "{}: no snapshot near 2C/N = {} (the log's snapshots are at 2C/N = {})",
+                path.display(),
+                list(&missing),
+                list(&s.snapshot_cpp)
+            )));
+        }
+    }
     Ok(serde_json::to_string(&s).expect("stats serialise"))
 }
 

@@ -82,13 +82,16 @@ def test_state_at_is_replay_at(cli, full, all_records):
     assert s.collisions == int((all_records["t"] <= 25.5).sum())
     with pytest.raises(ValueError, match="past the end"):
         granlog.open(full).state_at(1e9)
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="finite time"):
+            granlog.open(full).state_at(bad)
 
 
 def test_snapshots(full):
     log = granlog.open(full)
     last = log.snapshots[-1]
     assert len(last) == N and last.collisions == log.n_collisions
-    assert abs(last.temperature * log.config["mass"] - log.end["temperature"]) <= 1e-12 * log.end["temperature"]
+    assert abs(last.temperature - log.end["temperature"]) <= 1e-12 * log.end["temperature"]
     assert log.snapshots[0].t == 0.0 and len(log.snapshots[1:3]) == 2
     assert isinstance(last.frame(), pd.DataFrame) and len(last.frame()) == N
 
@@ -99,8 +102,9 @@ def test_stats_tables_are_the_command_s(cli, full):
     for table in ("temperature", "collisions", "snapshots"):
         got = st[table]
         assert isinstance(got, pd.DataFrame) and len(got) == len(ref[table]), table
-        expected = pd.DataFrame(ref[table])
+        expected = pd.json_normalize(ref[table]) if table == "snapshots" else pd.DataFrame(ref[table])
         pd.testing.assert_frame_equal(got, expected, check_exact=True, obj=table)
+    assert "velocity.a2" in st["snapshots"].columns and "clustering.largest_cluster" in st["snapshots"].columns
 
 
 def test_resumed_log_starts_at_its_run_index(cli, full):
@@ -177,6 +181,31 @@ def test_decoder_factory(request, level, all_records):
     assert batches[0].header["first_index"] == 0
     assert seen["/run"][0]["type"] == "start" and len(seen["/energy"]) == len(granlog.open(path).energy)
     assert sum(len(p) for p in seen["/snapshots"]) == N * len(granlog.open(path).snapshots)
+
+
+def test_arguments_are_checked_as_the_command_checks_them(cli, full):
+    log = granlog.open(full)
+    with pytest.raises(ValueError, match="NaN"):
+        log.collisions(float("nan"), 1.0)
+    assert len(log.collisions(None, None)["t"]) == log.n_collisions
+    with pytest.raises(ValueError, match="bins_per_decade"):
+        log.stats(bins_per_decade=0)
+    with pytest.raises(granlog.LogError, match="no snapshot near"):
+        log.stats(marks_cpp=(500,))
+    assert len(log.stats(marks_cpp=(20,))["snapshots"]) == 1
+
+
+def test_temperature_uses_the_mass(cli):
+    heavy = str(cli.work / "heavy.mcap")
+    (cli.work / "heavy.json").write_text('{"n": 500, "mass": 2.0, "stop": {"until_cpp": 20}}')
+    cli("run", "--config", str(cli.work / "heavy.json"), "--out", heavy, "--force", "-q")
+    log = granlog.open(heavy)
+    s = log.state_at(5.0)
+    printed = cli("replay", heavy, "--at", "5")
+    printed_t = float(printed.split("T = ")[1].split()[0])
+    assert abs(printed_t - s.temperature) <= 1e-9 * s.temperature, printed
+    assert abs(log.snapshots[-1].temperature - log.end["temperature"]) <= 1e-12 * log.end["temperature"]
+    assert list(s.frame().columns) == ["id", "x", "y", "vx", "vy"]
 
 
 def test_errors_are_one_line(cli, full):

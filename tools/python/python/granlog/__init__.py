@@ -17,6 +17,7 @@ I/O).
 """
 
 import json
+import math
 from collections.abc import Sequence
 from os import PathLike
 from typing import Dict, Iterator, Optional, Union
@@ -33,12 +34,23 @@ __all__ = ["open", "Log", "State", "LogError"]
 PathType = Union[str, PathLike]
 
 
+def _time(t, name: str, default: Optional[float] = None) -> float:
+    """A time argument: a number (NaN refused), or `default` for None."""
+    if t is None and default is not None:
+        return default
+    t = float(t)
+    if math.isnan(t):
+        raise ValueError(f"{name}: must be a number, got NaN")
+    return t
+
+
 class State:
     """The state of all N disks at one time: `t`, `collisions` (before it), and numpy
     arrays `x`, `y` (at t, wrapped into [0, L)), `vx`, `vy`, the engine's reference
     columns `x_ref`, `y_ref`, `t_ref`, and `n_coll` (each disk's collisions so far)."""
 
-    def __init__(self, d: dict):
+    def __init__(self, d: dict, mass: float = 1.0):
+        self.mass = float(mass)
         self.index = d["index"]
         self.t = d["t"]
         self.collisions = d["collisions"]
@@ -50,12 +62,15 @@ class State:
 
     @property
     def temperature(self) -> float:
-        """T = m Σ v² / (2N) in units of T0, with m = 1 (multiply by the config's mass)."""
-        return float(np.sum(self.vx * self.vx + self.vy * self.vy) / (2 * len(self)))
+        """T = m Σ v² / (2N), m the config's mass (as `granlog replay --at` prints it)."""
+        return float(self.mass * np.sum(self.vx * self.vx + self.vy * self.vy) / (2 * len(self)))
 
     def frame(self) -> pd.DataFrame:
-        """The state as a DataFrame, one row per disk id."""
-        return pd.DataFrame({"x": self.x, "y": self.y, "vx": self.vx, "vy": self.vy})
+        """The state as a DataFrame, one row per disk, its `id` first (as the CSV of
+        `granlog replay --at T --out FILE.csv`)."""
+        return pd.DataFrame(
+            {"id": np.arange(len(self), dtype=np.uint32), "x": self.x, "y": self.y, "vx": self.vx, "vy": self.vy}
+        )
 
     def __repr__(self) -> str:
         return f"State(t={self.t!r}, collisions={self.collisions}, N={len(self)})"
@@ -64,8 +79,9 @@ class State:
 class _Snapshots(Sequence):
     """The log's snapshots, read one at a time when asked for."""
 
-    def __init__(self, path: str, heads: dict):
+    def __init__(self, path: str, heads: dict, mass: float = 1.0):
         self._path = path
+        self._mass = mass
         self.index = heads["index"]
         self.t = heads["t"]
         self.collisions = heads["collisions"]
@@ -80,7 +96,7 @@ class _Snapshots(Sequence):
             k += len(self)
         if not 0 <= k < len(self):
             raise IndexError(f"snapshot {k} of {len(self)}")
-        return State(_granlog.snapshot(self._path, int(self.index[k])))
+        return State(_granlog.snapshot(self._path, int(self.index[k])), self._mass)
 
     def __repr__(self) -> str:
         return f"<{len(self)} snapshots at t = {self.t.tolist()}>"
@@ -133,7 +149,7 @@ class Log:
                 "grid": e["grid"],
             }
         )
-        self.snapshots = _Snapshots(self.path, s["snapshots"])
+        self.snapshots = _Snapshots(self.path, s["snapshots"], self.config.get("mass", 1.0))
         # What the log records of each collision: "full" (t, i, j, g), "compact" (i, j;
         # t and g rebuilt by a replay of the log, which reading them does), "off" (none).
         self.recording: str = self.config.get("record", {}).get("collisions", "full")
@@ -153,9 +169,12 @@ class Log:
                 f"{self.path}: this log records no collisions (record.collisions = off): "
                 "only its energy samples and snapshots can be read"
             )
-        return iter(_granlog.CollisionPieces(self.path, float(t0), float(t1), int(piece), int(threads)))
+        if int(piece) < 1 or int(threads) < 0:
+            raise ValueError(f"piece must be >= 1 and threads >= 0, got {piece} and {threads}")
+        t0, t1 = _time(t0, "t0", -np.inf), _time(t1, "t1", np.inf)
+        return iter(_granlog.CollisionPieces(self.path, t0, t1, int(piece), int(threads)))
 
-    def collisions(self, t0: float = -np.inf, t1: float = np.inf) -> Dict[str, np.ndarray]:
+    def collisions(self, t0: Optional[float] = -np.inf, t1: Optional[float] = np.inf) -> Dict[str, np.ndarray]:
         """The collision records with t0 <= t <= t1, all in one dict of numpy arrays."""
         pieces = list(self.iter_collisions(t0, t1))
         names = ("index", "t", "i", "j", "g", "eps")
@@ -167,19 +186,28 @@ class Log:
     def state_at(self, t: float) -> State:
         """The exact state at time t: the last snapshot before t, then every record up to
         t, applied with the engine's own collision function (`granlog replay --at`)."""
-        return State(_granlog.state_at(self.path, float(t)))
+        t = float(t)
+        if not (math.isfinite(t) and t >= 0):
+            raise ValueError(f"t: must be a finite time >= 0, got {t}")
+        return State(_granlog.state_at(self.path, t), self.config.get("mass", 1.0))
 
     def stats(self, bins_per_decade: int = 5, marks_cpp=()) -> Dict[str, object]:
         """`granlog stats` as DataFrames: `temperature` (T(t) against theory),
-        `collisions` (per time bin), `snapshots` (a2, tails, density variance,
-        clustering), and the rest (theory constants) as they are."""
+        `collisions` (per time bin), `snapshots` (one row per snapshot, a column per
+        measure: `velocity.a2`, `velocity.tail_c2`, `clustering.largest_cluster`,
+        `clustering.density_variance`, ...), and the rest (theory constants) as they
+        are. `marks_cpp` that no snapshot answers raise LogError, as `granlog stats
+        --marks` refuses them."""
         s = json.loads(_granlog.stats(self.path, int(bins_per_decade), [float(m) for m in marks_cpp]))
         out: Dict[str, object] = {}
         # The tables as DataFrames, empty ones too (a log without collision records has
         # no collision bins; its impact_speeds is None).
         tables = ("temperature", "collisions", "snapshots")
         for k, v in s.items():
-            if k in tables or (isinstance(v, list) and v and isinstance(v[0], dict)):
+            if k == "snapshots":
+                # One column per measure: velocity.a2, clustering.largest_cluster, ...
+                out[k] = pd.json_normalize(v) if v else pd.DataFrame(v)
+            elif k in tables or (isinstance(v, list) and v and isinstance(v[0], dict)):
                 out[k] = pd.DataFrame(v)
             else:
                 out[k] = v
