@@ -257,9 +257,15 @@ fn stats(
     // As `granlog stats --marks`: marks that no snapshot answers are an error.
     if !marks_cpp.is_empty() {
         let tolerance = granlog::analysis::stats::mark_tolerance(&s.config);
-        let missing = granlog::analysis::stats::unmatched_marks(&marks_cpp, &s.snapshot_cpp, tolerance);
+        let missing =
+            granlog::analysis::stats::unmatched_marks(&marks_cpp, &s.snapshot_cpp, tolerance);
         if missing.len() == marks_cpp.len() {
-            let list = |v: &[f64]| v.iter().map(|x| format!("{x}")).collect::<Vec<_>>().join(", ");
+            let list = |v: &[f64]| {
+                v.iter()
+                    .map(|x| format!("{x}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            };
             return Err(LogError::new_err(format!(
                 "{}: no snapshot near 2C/N = {} (the log's snapshots are at 2C/N = {})",
                 path.display(),
