@@ -606,8 +606,8 @@ fn slurm(
     if !submit {
         out::write(&format!("{}\n", path.display()));
         say(&format!(
-            "sweep: {} runs in the array; submit with: sbatch {}",
-            todo.len(),
+            "sweep: {} in the array; submit with: sbatch {}",
+            plural(todo.len(), "run"),
             path.display()
         ));
         return Ok(Outcome::Ok);
@@ -632,8 +632,8 @@ fn slurm(
     let id = id.trim().split(';').next().unwrap_or("").to_string();
     out::write(&format!("{id}\n"));
     say(&format!(
-        "sweep: submitted job {id} ({} runs, array {array})",
-        todo.len()
+        "sweep: submitted job {id} ({}, array {array})",
+        plural(todo.len(), "run")
     ));
     Ok(Outcome::Ok)
 }
