@@ -2310,7 +2310,15 @@ fn plot_parameter<DB: DrawingBackend>(
     let (_, desc, ticks, legend) = px.fonts();
     let body = plot_title(area, title, px)?;
     let (w, _) = body.dim_in_pixel();
-    let (plots, key) = body.split_horizontally(w - px.n(220));
+    // The legend column as wide as its longest label (about 0.6 em a character), at
+    // most 45 % of the plot.
+    let longest = panels
+        .iter()
+        .flat_map(|p| p.series.iter().map(|s| s.label.chars().count()))
+        .max()
+        .unwrap_or(0) as u32;
+    let key_w = (px.n(60) + longest * legend * 6 / 10).clamp(px.n(220), w * 45 / 100);
+    let (plots, key) = body.split_horizontally(w - key_w);
     let areas = plots.split_evenly((panels.len().max(1), 1));
     let xs = || {
         panels

@@ -31,9 +31,20 @@ fn label(keys: &[String], params: &BTreeMap<String, Value>, skip: Option<&str>) 
     parts.join(", ")
 }
 
+/// A value for a legend: strings without quotes; an object as its `law` (if any) and
+/// its other fields `k=v` (`constant eps=0.8`).
 fn plain(v: &Value) -> String {
     match v {
         Value::String(s) => s.clone(),
+        Value::Object(map) => {
+            let mut parts: Vec<String> = map.get("law").map(plain).into_iter().collect();
+            parts.extend(
+                map.iter()
+                    .filter(|(k, _)| k.as_str() != "law")
+                    .map(|(k, v)| format!("{k}={}", plain(v))),
+            );
+            parts.join(" ")
+        }
         v => v.to_string(),
     }
 }

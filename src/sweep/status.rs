@@ -65,6 +65,8 @@ pub struct RunStatus {
     pub index: usize,
     /// Its name.
     pub name: String,
+    /// Its log, relative to the sweep directory.
+    pub log: String,
     /// Its state.
     pub state: State,
     /// Why (failed, stale), or how it ended (complete: the stop reason and 2C/N).
@@ -93,6 +95,7 @@ pub fn run_status(sweep: &SweepDir, run: &PlannedRun, config: &Config) -> RunSta
     RunStatus {
         index: run.index,
         name: run.name.clone(),
+        log: run.log.clone(),
         state,
         detail,
     }
@@ -210,6 +213,7 @@ pub fn sweep_status(sweep: &SweepDir) -> Result<Vec<RunStatus>> {
             Err(e) => RunStatus {
                 index: r.index,
                 name: r.name.clone(),
+                log: r.log.clone(),
                 state: State::Failed,
                 detail: format!("its config cannot be read ({e}): plan the sweep again"),
             },
