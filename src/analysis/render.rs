@@ -1418,31 +1418,41 @@ fn draw_states(path: &Path, plan: &Plan, canvas: &mut Canvas) -> Result<()> {
 }
 
 /// Writes the three plots, each as PNG (at twice the nominal size, see [`Px`]) and SVG.
+/// Draws one plot twice, as `DIR/NAME.png` (at [`PNG_SCALE`]) and `DIR/NAME.svg`, of
+/// the nominal size `size`: `draw` is called with the drawing area and the pixel scale
+/// (a macro: the two backends are two types). Gives the two paths.
+macro_rules! png_and_svg {
+    ($dir:expr, $name:expr, $size:expr, |$area:ident, $px:ident| $draw:expr) => {{
+        let mut files: Vec<PathBuf> = Vec::new();
+        for ext in ["png", "svg"] {
+            let $px = if ext == "png" { Px(PNG_SCALE) } else { Px(1) };
+            let p = $dir.join(format!("{}.{ext}", $name));
+            let dims = $px.dims($size);
+            match $px.0 {
+                1 => write_svg(&p, dims, |$area| $draw),
+                _ => write_png(&p, dims, |$area| $draw),
+            }?;
+            files.push(p);
+        }
+        files
+    }};
+}
+
 fn write_plots(stats: &Stats, plan: &Plan, dir: &Path, out: &mut Rendered) -> Result<()> {
     let chosen = &plan.velocity;
-    for ext in ["png", "svg"] {
-        let px = if ext == "png" { Px(PNG_SCALE) } else { Px(1) };
-        let p = dir.join(format!("temperature.{ext}"));
-        let dims = px.dims(TEMPERATURE_SIZE);
-        match px.0 {
-            1 => write_svg(&p, dims, |a| plot_temperature(a, stats, px)),
-            _ => write_png(&p, dims, |a| plot_temperature(a, stats, px)),
-        }?;
-        out.files.push(p);
-        let p = dir.join(format!("velocity.{ext}"));
-        let dims = px.dims(VELOCITY_SIZE);
-        match px.0 {
-            1 => write_svg(&p, dims, |a| plot_velocity(a, stats, chosen, px)),
-            _ => write_png(&p, dims, |a| plot_velocity(a, stats, chosen, px)),
-        }?;
-        out.files.push(p);
-        let p = dir.join(format!("clustering.{ext}"));
-        let dims = px.dims(CLUSTERING_SIZE);
-        match px.0 {
-            1 => write_svg(&p, dims, |a| plot_clustering(a, stats, px)),
-            _ => write_png(&p, dims, |a| plot_clustering(a, stats, px)),
-        }?;
-        out.files.push(p);
+    let temperature = png_and_svg!(dir, "temperature", TEMPERATURE_SIZE, |a, px| {
+        plot_temperature(a, stats, px)
+    });
+    let velocity = png_and_svg!(dir, "velocity", VELOCITY_SIZE, |a, px| plot_velocity(
+        a, stats, chosen, px
+    ));
+    let clustering = png_and_svg!(dir, "clustering", CLUSTERING_SIZE, |a, px| plot_clustering(
+        a, stats, px
+    ));
+    // In the order they were always listed: the PNGs, then the SVGs.
+    for k in 0..2 {
+        out.files
+            .extend([&temperature[k], &velocity[k], &clustering[k]].map(|p| p.clone()));
     }
     Ok(())
 }
@@ -2197,18 +2207,12 @@ pub fn write_ensemble_temperature(
     series: &[BandSeries],
 ) -> Result<Vec<PathBuf>> {
     ensure_font()?;
-    let mut files = Vec::new();
-    for ext in ["png", "svg"] {
-        let px = if ext == "png" { Px(PNG_SCALE) } else { Px(1) };
-        let p = dir.join(format!("temperature.{ext}"));
-        let dims = px.dims(ENSEMBLE_TEMPERATURE_SIZE);
-        match px.0 {
-            1 => write_svg(&p, dims, |a| plot_bands(a, title, series, px)),
-            _ => write_png(&p, dims, |a| plot_bands(a, title, series, px)),
-        }?;
-        files.push(p);
-    }
-    Ok(files)
+    Ok(png_and_svg!(
+        dir,
+        "temperature",
+        ENSEMBLE_TEMPERATURE_SIZE,
+        |a, px| plot_bands(a, title, series, px)
+    ))
 }
 
 fn plot_bands<DB: DrawingBackend>(
@@ -2285,18 +2289,9 @@ pub fn write_ensemble_parameter(
     panels: &[ParameterPanel],
 ) -> Result<Vec<PathBuf>> {
     ensure_font()?;
-    let mut files = Vec::new();
-    for ext in ["png", "svg"] {
-        let px = if ext == "png" { Px(PNG_SCALE) } else { Px(1) };
-        let p = dir.join(format!("{file}.{ext}"));
-        let dims = px.dims(ENSEMBLE_PARAMETER_SIZE);
-        match px.0 {
-            1 => write_svg(&p, dims, |a| plot_parameter(a, title, x_desc, panels, px)),
-            _ => write_png(&p, dims, |a| plot_parameter(a, title, x_desc, panels, px)),
-        }?;
-        files.push(p);
-    }
-    Ok(files)
+    Ok(png_and_svg!(dir, file, ENSEMBLE_PARAMETER_SIZE, |a, px| {
+        plot_parameter(a, title, x_desc, panels, px)
+    }))
 }
 
 fn plot_parameter<DB: DrawingBackend>(
