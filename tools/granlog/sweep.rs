@@ -456,7 +456,11 @@ fn status(dir: &Path, all: bool, json: bool) -> Result<Outcome> {
             .filter(|(_, n)| *n > 0)
             .map(|(s, n)| format!("{n} {}", s.name()))
             .collect();
-        text.push_str(&format!("{} runs: {}\n", statuses.len(), line.join(", ")));
+        text.push_str(&format!(
+            "{}: {}\n",
+            plural(statuses.len(), "run"),
+            line.join(", ")
+        ));
         out::write(&text);
     }
     Ok(if count(State::Complete) == statuses.len() {
