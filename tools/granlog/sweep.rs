@@ -181,7 +181,8 @@ fn run_command(exe: &Path, sweep: &SweepDir, index: usize) -> Result<Command> {
 }
 
 /// One run, by index: skipped when complete, refused when running or stale (unless
-/// `force`), else `granlog run` in this process's place (its exit code is ours).
+/// `force`), else `granlog run` as a child; exit 0 when its log is then complete (a run
+/// the physics ended exits 2 with a complete log), 130/143 when it was interrupted.
 fn run_one(sweep: &SweepDir, index: usize, force: bool) -> Result<Outcome> {
     let run = sweep.run(index)?;
     let config = sweep.config(run)?;
