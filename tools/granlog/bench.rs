@@ -142,14 +142,6 @@ struct RunReport {
     temperature: Option<f64>,
 }
 
-/// The `granlog` binary that runs the cases: this one.
-fn this_exe() -> Result<PathBuf> {
-    std::env::current_exe().map_err(|error| Error::Io {
-        path: PathBuf::from("granlog"),
-        error,
-    })
-}
-
 /// Runs `case` with the binary `exe`, unrecorded or into `log`.
 fn run_once(
     exe: &std::path::Path,
@@ -304,7 +296,7 @@ pub fn bench(mut args: BenchArgs) -> Result<Outcome> {
     })?;
     let log = dir.join("bench.mcap");
     let result = (|| {
-        let exe = this_exe()?;
+        let exe = crate::this_exe()?;
         let mut rows = Vec::new();
         let mut raw = Vec::new();
         for case in &cases {

@@ -142,6 +142,22 @@ fn main() -> ExitCode {
     }
 }
 
+/// This `granlog` binary (what `bench` and `sweep` run as child processes).
+pub fn this_exe() -> granlog::Result<std::path::PathBuf> {
+    std::env::current_exe().map_err(|error| granlog::Error::Io {
+        path: "granlog".into(),
+        error,
+    })
+}
+
+/// "1 snapshot", "2 snapshots": a count and its noun.
+pub fn plural(n: u64, what: &str) -> String {
+    match n {
+        1 => format!("1 {what}"),
+        n => format!("{n} {what}s"),
+    }
+}
+
 /// One line on stderr (never a panic, even if stderr is closed).
 pub fn say(line: &str) {
     use std::io::Write;

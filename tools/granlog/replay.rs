@@ -115,8 +115,8 @@ fn verify(args: &ReplayArgs) -> Result<Outcome> {
             crate::outln!(
                 "verified: {} collision records replayed; {} and {} reproduced bit for bit",
                 v.records,
-                plural(v.snapshots.saturating_sub(1), "snapshot"),
-                plural(v.samples, "energy sample")
+                crate::plural(v.snapshots.saturating_sub(1), "snapshot"),
+                crate::plural(v.samples, "energy sample")
             );
             crate::outln!(
                 "  and{} the sample times and snapshot marks recomputed from the config{}",
@@ -169,14 +169,5 @@ fn verify(args: &ReplayArgs) -> Result<Outcome> {
             }
             Ok(Outcome::Ok)
         }
-    }
-}
-
-/// "1 snapshot", "2 snapshots".
-fn plural(n: u64, what: &str) -> String {
-    if n == 1 {
-        format!("1 {what}")
-    } else {
-        format!("{n} {what}s")
     }
 }

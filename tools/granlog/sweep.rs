@@ -149,21 +149,14 @@ fn plan(file: &Path, dir: &Path) -> Result<Outcome> {
     SweepDir::write(&plan, dir)?;
     out::write(&format!(
         "planned {} ({} × {}) in {}\nrun them: granlog sweep run {}   (or: granlog sweep slurm {} --submit)\n",
-        plural(plan.runs.len(), "run"),
-        plural(points, "point"),
-        plural(sweep.replicas as usize, "replica"),
+        crate::plural(plan.runs.len() as u64, "run"),
+        crate::plural(points as u64, "point"),
+        crate::plural(sweep.replicas, "replica"),
         dir.display(),
         dir.display(),
         dir.display()
     ));
     Ok(Outcome::Ok)
-}
-
-fn this_exe() -> Result<PathBuf> {
-    std::env::current_exe().map_err(|error| Error::Io {
-        path: PathBuf::from("granlog"),
-        error,
-    })
 }
 
 /// The `granlog run` of one planned run.
@@ -215,7 +208,7 @@ fn run_one(sweep: &SweepDir, index: usize, force: bool) -> Result<Outcome> {
         }
         _ => {}
     }
-    let exe = this_exe()?;
+    let exe = crate::this_exe()?;
     let status = run_command(&exe, sweep, index)?
         .status()
         .map_err(|error| Error::Io {
@@ -235,14 +228,6 @@ fn run_one(sweep: &SweepDir, index: usize, force: bool) -> Result<Outcome> {
                 run.name, after.detail
             ),
         }),
-    }
-}
-
-fn plural(n: usize, one: &str) -> String {
-    if n == 1 {
-        format!("1 {one}")
-    } else {
-        format!("{n} {one}s")
     }
 }
 
@@ -278,7 +263,7 @@ fn run_all(sweep: &SweepDir, jobs: Option<usize>, force: bool, quiet: bool) -> R
             if !stale.is_empty() && !force {
                 say(&format!(
                 "sweep: {} {}, logs of another config (first: run {} {}); --force overwrites them",
-                plural(stale.len(), "stale run"),
+                crate::plural(stale.len() as u64, "stale run"),
                 if stale.len() == 1 { "left as it is" } else { "left as they are" },
                 stale[0].index,
                 stale[0].name
@@ -305,7 +290,7 @@ fn run_all(sweep: &SweepDir, jobs: Option<usize>, force: bool, quiet: bool) -> R
         let _ = signal_hook::flag::register_usize(sig, Arc::clone(&signal), sig as usize);
     }
     let progress = !quiet && std::io::stderr().is_terminal();
-    let exe = this_exe()?;
+    let exe = crate::this_exe()?;
     let to_do = todo.len();
     let started = Instant::now();
     // Each child is waited for on a thread of its own, which reports its end here: a
@@ -401,7 +386,7 @@ fn run_all(sweep: &SweepDir, jobs: Option<usize>, force: bool, quiet: bool) -> R
     let outcome = if sig != 0 {
         say(&format!(
             "sweep: stopped by a signal; the runs in progress were interrupted, {} not started (run again to do them)",
-            plural(todo.len(), "run")
+            crate::plural(todo.len() as u64, "run")
         ));
         Outcome::Interrupted(128 + sig as u8)
     } else if failed.is_empty() && (stale.is_empty() || force) {
@@ -459,7 +444,7 @@ fn status(dir: &Path, all: bool, json: bool) -> Result<Outcome> {
             .collect();
         text.push_str(&format!(
             "{}: {}\n",
-            plural(statuses.len(), "run"),
+            crate::plural(statuses.len() as u64, "run"),
             line.join(", ")
         ));
         out::write(&text);
@@ -563,7 +548,7 @@ fn slurm(
             ),
         ));
     }
-    let exe = std::fs::canonicalize(this_exe()?).map_err(|error| Error::Io {
+    let exe = std::fs::canonicalize(crate::this_exe()?).map_err(|error| Error::Io {
         path: "granlog".into(),
         error,
     })?;
@@ -612,7 +597,7 @@ fn slurm(
         out::write(&format!("{}\n", path.display()));
         say(&format!(
             "sweep: {} in the array; submit with: sbatch {}",
-            plural(todo.len(), "run"),
+            crate::plural(todo.len() as u64, "run"),
             path.display()
         ));
         return Ok(Outcome::Ok);
@@ -638,7 +623,7 @@ fn slurm(
     out::write(&format!("{id}\n"));
     say(&format!(
         "sweep: submitted job {id} ({}, array {array})",
-        plural(todo.len(), "run")
+        crate::plural(todo.len() as u64, "run")
     ));
     Ok(Outcome::Ok)
 }
