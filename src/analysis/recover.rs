@@ -227,22 +227,16 @@ pub fn recover(input: &Path, output: &Path, force: bool) -> Result<Recovery> {
         .as_ref()
         .expect("a replay was started");
     let end = (!own_end).then(|| RunEnd {
-        stop_reason: StopReason::Recovered,
         t: last_time.max(r.0),
         collisions: keep,
-        events: 0,
-        cell_crossings: 0,
-        invalidated: 0,
         temperature: r.1 / n as f64,
         dissipated: r.2,
-        snapshots,
-        samples,
-        signal: None,
-        checks: None,
-        recovered: Some(Recovered {
-            from: input.display().to_string(),
-            damage: recovery_note(summary.damage.as_deref(), verification.mismatch.as_ref()),
-        }),
+        ..recovered_end(
+            input,
+            recovery_note(summary.damage.as_deref(), verification.mismatch.as_ref()),
+            snapshots,
+            samples,
+        )
     });
     copy.finish(end.as_ref())?;
     Ok(Recovery::Recovered(RecoverReport {
@@ -330,22 +324,16 @@ fn recover_without_records(input: &Path, output: &Path, force: bool) -> Result<R
         Ok(Flow::Continue)
     })?;
     let end = RunEnd {
-        stop_reason: StopReason::Recovered,
         t: last.t,
         collisions: last.collisions,
-        events: 0,
-        cell_crossings: 0,
-        invalidated: 0,
         temperature: last.temperature,
         dissipated: last.dissipated,
-        snapshots,
-        samples,
-        signal: None,
-        checks: None,
-        recovered: Some(Recovered {
-            from: input.display().to_string(),
-            damage: summary.damage.clone().unwrap_or_default(),
-        }),
+        ..recovered_end(
+            input,
+            summary.damage.clone().unwrap_or_default(),
+            snapshots,
+            samples,
+        )
     };
     copy.finish(Some(&end))?;
     Ok(Recovery::Recovered(RecoverReport {
@@ -373,5 +361,29 @@ fn recovery_note(
         (Some(d), None) => d.to_string(),
         (None, Some(m)) => m.to_string(),
         (None, None) => String::new(),
+    }
+}
+
+/// The end message `recover` writes for a run that never wrote its own, copied from
+/// `input` with `damage` lost, holding `snapshots` and `samples`: its time, count,
+/// temperature and dissipation are the caller's (0 here), its engine counters unknown (0).
+fn recovered_end(input: &Path, damage: String, snapshots: u64, samples: u64) -> RunEnd {
+    RunEnd {
+        stop_reason: StopReason::Recovered,
+        t: 0.0,
+        collisions: 0,
+        events: 0,
+        cell_crossings: 0,
+        invalidated: 0,
+        temperature: 0.0,
+        dissipated: 0.0,
+        snapshots,
+        samples,
+        signal: None,
+        checks: None,
+        recovered: Some(Recovered {
+            from: input.display().to_string(),
+            damage,
+        }),
     }
 }
