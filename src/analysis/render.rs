@@ -1555,27 +1555,28 @@ fn plot_temperature<DB: DrawingBackend>(area: &Area<DB>, s: &Stats, px: Px) -> D
     legend_in_corner(area, chart.plotting_area(), &entries, legend, px)
 }
 
-/// The log–log chart of T(t) (of one run, or of an ensemble) on `body`: the axes `x` and
-/// `y`, their names and ticks drawn.
-fn temperature_chart<'a, DB: DrawingBackend>(
-    body: &'a Area<DB>,
-    x: &LogAxis,
-    y: &LogAxis,
+/// A log–log chart on `area` over the axes `x` and `y`, their names `descs` and ticks
+/// drawn, with `room` nominal pixels at the right and for the x labels.
+fn log_log_chart<'a, DB: DrawingBackend>(
+    area: &'a Area<DB>,
+    (x, y): (&LogAxis, &LogAxis),
+    (x_desc, y_desc): (&str, &str),
+    (right, x_labels): (u32, u32),
     px: Px,
 ) -> std::result::Result<LogLogChart<'a, DB>, String> {
     let e = one_line;
     let (_, desc, ticks, _) = px.fonts();
-    let mut chart = ChartBuilder::on(body)
+    let mut chart = ChartBuilder::on(area)
         .margin(px.n(12))
-        .margin_right(px.n(30))
-        .x_label_area_size(px.n(60))
+        .margin_right(px.n(right))
+        .x_label_area_size(px.n(x_labels))
         .y_label_area_size(px.n(80))
         .build_cartesian_2d(x.coord(), y.coord())
         .map_err(e)?;
     chart
         .configure_mesh()
-        .x_desc("time t  [σ (m/T₀)^½]")
-        .y_desc("T / T₀")
+        .x_desc(x_desc)
+        .y_desc(y_desc)
         .label_style(font(ticks))
         .axis_desc_style(font(desc))
         .x_label_formatter(&|v| x.label(*v))
@@ -1583,6 +1584,22 @@ fn temperature_chart<'a, DB: DrawingBackend>(
         .draw()
         .map_err(e)?;
     Ok(chart)
+}
+
+/// The log–log chart of T(t) (of one run, or of an ensemble) on `body`.
+fn temperature_chart<'a, DB: DrawingBackend>(
+    body: &'a Area<DB>,
+    x: &LogAxis,
+    y: &LogAxis,
+    px: Px,
+) -> std::result::Result<LogLogChart<'a, DB>, String> {
+    log_log_chart(
+        body,
+        (x, y),
+        ("time t  [σ (m/T₀)^½]", "T / T₀"),
+        (30, 60),
+        px,
+    )
 }
 
 /// A chart with logarithmic axes.
@@ -2003,7 +2020,6 @@ impl ClusteringPanel<'_> {
     /// reference value as a dotted line.
     fn draw<DB: DrawingBackend>(&self, area: &Area<DB>) -> Drawn {
         let (e, px, x) = (one_line, self.px, self.x);
-        let (_, desc, ticks, _) = px.fonts();
         let values = self
             .curves
             .iter()
@@ -2011,23 +2027,8 @@ impl ClusteringPanel<'_> {
             .chain(self.reference);
         let y = LogAxis::around(values, 1.3);
         let label_height = if self.x_desc.is_some() { 60 } else { 30 };
-        let mut chart = ChartBuilder::on(area)
-            .margin(px.n(12))
-            .margin_right(px.n(20))
-            .x_label_area_size(px.n(label_height))
-            .y_label_area_size(px.n(80))
-            .build_cartesian_2d(x.coord(), y.coord())
-            .map_err(e)?;
-        chart
-            .configure_mesh()
-            .x_desc(self.x_desc.unwrap_or(""))
-            .y_desc(self.y_desc)
-            .label_style(font(ticks))
-            .axis_desc_style(font(desc))
-            .x_label_formatter(&|v| x.label(*v))
-            .y_label_formatter(&|v| y.label(*v))
-            .draw()
-            .map_err(e)?;
+        let descs = (self.x_desc.unwrap_or(""), self.y_desc);
+        let mut chart = log_log_chart(area, (x, &y), descs, (20, label_height), px)?;
         let across = |v: f64| vec![(x.lo, v), (x.hi, v)];
         if let Some(r) = self.reference {
             draw_curve(&mut chart, across(r), REFERENCE, px.n(1), px)?;
