@@ -231,6 +231,41 @@ fn restitution_coefficient(key: &str, eps: f64) -> Result<()> {
     }
 }
 
+/// Why a small text file (a config, a sweep file) was not read as text.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TextProblem {
+    /// The path is a directory.
+    Directory,
+    /// The file is longer than the limit.
+    TooLarge,
+    /// The bytes are not UTF-8.
+    NotUtf8,
+}
+
+/// Reads the text file at `path` of at most `limit` bytes, reading no more than that
+/// (a device or a huge file is not slurped): I/O errors as [`Error::Io`], a file that
+/// is not such a text as its [`TextProblem`].
+pub fn read_text_file(
+    path: &std::path::Path,
+    limit: u64,
+) -> Result<std::result::Result<String, TextProblem>> {
+    use std::io::Read;
+    let io = |error| Error::Io {
+        path: path.to_path_buf(),
+        error,
+    };
+    let file = std::fs::File::open(path).map_err(io)?;
+    if file.metadata().map_err(io)?.is_dir() {
+        return Ok(Err(TextProblem::Directory));
+    }
+    let mut bytes = Vec::new();
+    file.take(limit + 1).read_to_end(&mut bytes).map_err(io)?;
+    if bytes.len() as u64 > limit {
+        return Ok(Err(TextProblem::TooLarge));
+    }
+    Ok(String::from_utf8(bytes).map_err(|_| TextProblem::NotUtf8))
+}
+
 impl Config {
     /// Parses a JSON config; missing keys take their defaults, unknown keys are errors,
     /// and so is any JSON array (a config is objects of named keys: an array would be
@@ -253,33 +288,18 @@ impl Config {
 
     /// Reads and parses a config file of at most [`MAX_CONFIG_BYTES`].
     pub fn from_file(path: &std::path::Path) -> Result<Config> {
-        use std::io::Read;
-        let io = |error| Error::Io {
-            path: path.to_path_buf(),
-            error,
-        };
-        let file = std::fs::File::open(path).map_err(io)?;
-        if file.metadata().map_err(io)?.is_dir() {
-            return Err(Error::ConfigParse {
-                source: path.display().to_string(),
-                message: "a directory, not a file".into(),
-            });
-        }
-        let mut bytes = Vec::new();
-        file.take(MAX_CONFIG_BYTES + 1)
-            .read_to_end(&mut bytes)
-            .map_err(io)?;
         let source = path.display().to_string();
-        if bytes.len() as u64 > MAX_CONFIG_BYTES {
-            return Err(Error::ConfigParse {
-                source,
-                message: format!("larger than {MAX_CONFIG_BYTES} bytes: not a config"),
-            });
-        }
-        let text = String::from_utf8(bytes).map_err(|_| Error::ConfigParse {
-            source: source.clone(),
-            message: "not UTF-8 text".into(),
-        })?;
+        let text =
+            read_text_file(path, MAX_CONFIG_BYTES)?.map_err(|problem| Error::ConfigParse {
+                source: source.clone(),
+                message: match problem {
+                    TextProblem::Directory => "a directory, not a file".into(),
+                    TextProblem::TooLarge => {
+                        format!("larger than {MAX_CONFIG_BYTES} bytes: not a config")
+                    }
+                    TextProblem::NotUtf8 => "not UTF-8 text".into(),
+                },
+            })?;
         Config::from_json(&text, &source)
     }
 

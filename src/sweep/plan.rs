@@ -158,24 +158,18 @@ fn sweep_error(source: &str, message: impl Into<String>) -> Error {
 impl SweepFile {
     /// Reads a sweep file.
     pub fn from_file(path: &Path) -> Result<SweepFile> {
-        use std::io::Read;
-        let io = |error| Error::Io {
-            path: path.to_path_buf(),
-            error,
-        };
+        use crate::config::{read_text_file, TextProblem};
         let source = path.display().to_string();
-        let file = std::fs::File::open(path).map_err(io)?;
-        if file.metadata().map_err(io)?.is_dir() {
-            return Err(sweep_error(&source, "a directory, not a file"));
-        }
-        let mut bytes = Vec::new();
-        file.take(MAX_SWEEP_BYTES + 1)
-            .read_to_end(&mut bytes)
-            .map_err(io)?;
-        if bytes.len() as u64 > MAX_SWEEP_BYTES {
-            return Err(sweep_error(&source, "larger than 16 MiB: not a sweep file"));
-        }
-        let text = String::from_utf8(bytes).map_err(|_| sweep_error(&source, "not UTF-8 text"))?;
+        let text = read_text_file(path, MAX_SWEEP_BYTES)?.map_err(|problem| {
+            sweep_error(
+                &source,
+                match problem {
+                    TextProblem::Directory => "a directory, not a file",
+                    TextProblem::TooLarge => "larger than 16 MiB: not a sweep file",
+                    TextProblem::NotUtf8 => "not UTF-8 text",
+                },
+            )
+        })?;
         Self::from_json(&text, &source)
     }
 
