@@ -59,32 +59,11 @@ pub fn stats(args: StatsArgs) -> Result<Outcome> {
     })?;
     progress.finish();
     let mut stats = stats;
-    if !args.marks.is_empty() {
-        let tolerance = granlog::analysis::stats::mark_tolerance(&stats.config);
-        let missing =
-            granlog::analysis::stats::unmatched_marks(&args.marks, &stats.snapshot_cpp, tolerance);
-        if !missing.is_empty() {
-            let list = |v: &[f64]| {
-                v.iter()
-                    .map(|x| format!("{x}"))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            };
-            let cpps: Vec<f64> = stats
-                .snapshot_cpp
-                .iter()
-                .map(|c| (c * 100.0).round() / 100.0)
-                .collect();
-            let message = format!(
-                "no snapshot near 2C/N = {} (the log's snapshots are at 2C/N = {})",
-                list(&missing),
-                list(&cpps)
-            );
-            if missing.len() == args.marks.len() && args.times.is_empty() {
-                return Err(Error::argument("marks", message));
-            }
-            crate::say(&format!("granlog: warning: {message}"));
+    if let Some((message, none)) = granlog::analysis::stats::unanswered_marks(&stats, &args.marks) {
+        if none && args.times.is_empty() {
+            return Err(Error::argument("marks", message));
         }
+        crate::say(&format!("granlog: warning: {message}"));
     }
     for &t in &args.times {
         if !(t.is_finite() && t >= 0.0) {

@@ -211,6 +211,34 @@ pub fn unmatched_marks(marks: &[f64], cpp: &[f64], tolerance: f64) -> Vec<f64> {
         .collect()
 }
 
+/// The marks of `marks` (2C/N) that no snapshot of `stats` answers, said in one line
+/// (`no snapshot near 2C/N = … (the log's snapshots are at 2C/N = …)`), and whether none
+/// of them is answered; `None` when every mark is.
+pub fn unanswered_marks(stats: &Stats, marks: &[f64]) -> Option<(String, bool)> {
+    let tolerance = mark_tolerance(&stats.config);
+    let missing = unmatched_marks(marks, &stats.snapshot_cpp, tolerance);
+    if missing.is_empty() {
+        return None;
+    }
+    let list = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let cpps: Vec<f64> = stats
+        .snapshot_cpp
+        .iter()
+        .map(|c| (c * 100.0).round() / 100.0)
+        .collect();
+    let message = format!(
+        "no snapshot near 2C/N = {} (the log's snapshots are at 2C/N = {})",
+        list(&missing),
+        list(&cpps)
+    );
+    Some((message, missing.len() == marks.len()))
+}
+
 /// Velocity and clustering statistics of one state (a recorded snapshot, or one rebuilt
 /// by [`crate::analysis::replay::state_at`]).
 pub fn state_stats(c: &Config, snap: &Snapshot, options: &StatsOptions) -> SnapshotStats {

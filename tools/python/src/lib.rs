@@ -255,24 +255,8 @@ fn stats(
         .detach(|| log_stats(&path, &options, |_| {}))
         .map_err(py_err)?;
     // As `granlog stats --marks`: marks that no snapshot answers are an error.
-    if !marks_cpp.is_empty() {
-        let tolerance = granlog::analysis::stats::mark_tolerance(&s.config);
-        let missing =
-            granlog::analysis::stats::unmatched_marks(&marks_cpp, &s.snapshot_cpp, tolerance);
-        if missing.len() == marks_cpp.len() {
-            let list = |v: &[f64]| {
-                v.iter()
-                    .map(|x| format!("{x}"))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            };
-            return Err(LogError::new_err(format!(
-                "{}: no snapshot near 2C/N = {} (the log's snapshots are at 2C/N = {})",
-                path.display(),
-                list(&missing),
-                list(&s.snapshot_cpp)
-            )));
-        }
+    if let Some((message, true)) = granlog::analysis::stats::unanswered_marks(&s, &marks_cpp) {
+        return Err(LogError::new_err(format!("{}: {message}", path.display())));
     }
     Ok(serde_json::to_string(&s).expect("stats serialise"))
 }
