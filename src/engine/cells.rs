@@ -110,6 +110,19 @@ impl CellGrid {
         self.coords[i as usize]
     }
 
+    /// Whether disks `i` and `j` are filed at most `reach` cells apart along each axis
+    /// (periodically).
+    #[inline]
+    pub fn within(&self, i: u32, j: u32, reach: u32) -> bool {
+        let (ix, iy) = self.coords(i);
+        let (jx, jy) = self.coords(j);
+        let apart = |a: i32, b: i32| {
+            let d = self.wrap(a - b);
+            d.min(self.nc - d)
+        };
+        apart(ix, jx) <= reach && apart(iy, jy) <= reach
+    }
+
     /// Asks the CPU to bring in the record of cell `index` (a hint).
     #[inline]
     pub fn prefetch_cell(&self, index: u32) {

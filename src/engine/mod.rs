@@ -224,6 +224,16 @@ pub fn crossing_margin(width: f64, sigma: f64, nc: u32) -> f64 {
     room.min(cap)
 }
 
+/// How many cells apart (along each axis) a disk and the partner of its kept collision
+/// may be filed for a crossing to keep that collision; farther, the disk is planned
+/// afresh from its 3 × 3 block. Nothing is lost: the pair's time does not depend on when
+/// it is predicted, and the two are filed in neighbouring cells before they touch, where
+/// the crossing that makes them neighbours finds the pair again. The rule makes what a
+/// crossing reads local — the partner's record only when it is near — which the parallel
+/// engine needs (`crate::engine::parallel`): a strip can then run the crossings of its
+/// inner disks without looking across its edges.
+pub const KEPT_REACH: u32 = 2;
+
 /// A crossing step (±1, 0) or (0, ±1) in two bits: bit 1 the axis (set: y), bit 0 the sign
 /// (set: −).
 #[inline]
@@ -667,8 +677,11 @@ impl Engine {
         self.counters.crossings += 1;
         self.cells.move_to(i as u32, cx, cy);
         let mut next = self.disks[i].next;
+        // The kept collision stands if its partner has not collided since and is filed
+        // near (see [`KEPT_REACH`]).
         let kept_valid = next.t == f64::INFINITY
-            || self.disks[next.partner as usize].state.count == next.partner_count;
+            || (self.cells.within(i as u32, next.partner, KEPT_REACH)
+                && self.disks[next.partner as usize].state.count == next.partner_count);
         if !kept_valid || self.cells.nc < 4 {
             self.predict(i);
             return;
