@@ -12,7 +12,16 @@
 //!
 //! Each disk is filed under integer cell coordinates, which may run past the box (the
 //! engine counts crossings in a disk's own unwrapped frame); the cell is their wrap.
+//!
+//! The crowded cells' side tables are one per *spill zone*, a set of whole columns: one
+//! zone for the serial engine; for the parallel engine, one per strip's inside and one per
+//! band along each strip edge ([`CellGrid::zoned`]), so that lanes which file disks in
+//! different zones at once never share a table. The arrays are [`Shared`], so the lanes
+//! can hold aliases of one grid ([`CellGrid::alias`]).
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use crate::engine::shared::Shared;
 use crate::engine::spill::Spill;
 
 const NONE: u32 = u32::MAX;
@@ -28,6 +37,35 @@ struct Cell {
     ids: [u32; INLINE],
 }
 
+/// A disk's cell coordinates (x, y), packed in one word that the parallel engine's lanes
+/// may read while another writes it (an atomic, read and written relaxed: a plain load and
+/// store).
+#[derive(Debug, Default)]
+struct Coords(AtomicU64);
+
+impl Coords {
+    #[inline(always)]
+    fn get(&self) -> (i32, i32) {
+        let w = self.0.load(Ordering::Relaxed);
+        (w as u32 as i32, (w >> 32) as u32 as i32)
+    }
+    #[inline(always)]
+    fn set(&self, (x, y): (i32, i32)) {
+        self.0.store(
+            (x as u32 as u64) | ((y as u32 as u64) << 32),
+            Ordering::Relaxed,
+        );
+    }
+}
+
+impl Clone for Coords {
+    fn clone(&self) -> Self {
+        let c = Coords::default();
+        c.set(self.get());
+        c
+    }
+}
+
 /// Cells of a periodic square box.
 #[derive(Debug, Clone)]
 pub struct CellGrid {
@@ -35,11 +73,13 @@ pub struct CellGrid {
     pub nc: u32,
     /// Cell width L / nc (≥ the disk diameter).
     pub width: f64,
-    cells: Vec<Cell>,
+    cells: Shared<Cell>,
     /// Each disk's cell coordinates.
-    coords: Vec<(i32, i32)>,
-    /// Members of crowded cells past their first [`INLINE`], by cell index.
-    spill: Spill,
+    coords: Shared<Coords>,
+    /// Members of crowded cells past their first [`INLINE`], one table per spill zone.
+    spills: Shared<Spill>,
+    /// Each column's spill zone.
+    zone_of_column: Vec<u8>,
 }
 
 impl CellGrid {
@@ -50,16 +90,73 @@ impl CellGrid {
         CellGrid {
             nc,
             width: l / nc as f64,
-            cells: crate::engine::memory::filled(
+            cells: Shared::new(crate::engine::memory::filled(
                 nc as usize * nc as usize,
                 Cell {
                     n: 0,
                     ids: [NONE; INLINE],
                 },
-            ),
-            coords: crate::engine::memory::filled(n_disks, (0, 0)),
-            spill: Spill::default(),
+            )),
+            coords: Shared::new(crate::engine::memory::filled(n_disks, Coords::default())),
+            spills: Shared::new(vec![Spill::default()]),
+            zone_of_column: vec![0; nc as usize],
         }
+    }
+
+    /// The same grid, every disk filed under the same coordinates, with one spill table
+    /// per zone: `zone_of_column[x]` (below `zones`) is column x's.
+    pub fn zoned(&self, zone_of_column: Vec<u8>, zones: usize) -> CellGrid {
+        assert_eq!(zone_of_column.len(), self.nc as usize);
+        assert!(zone_of_column.iter().all(|&z| (z as usize) < zones));
+        let n = self.coords.len();
+        let mut grid = CellGrid {
+            nc: self.nc,
+            width: self.width,
+            cells: Shared::new(crate::engine::memory::filled(
+                self.cells.len(),
+                Cell {
+                    n: 0,
+                    ids: [NONE; INLINE],
+                },
+            )),
+            coords: Shared::new(crate::engine::memory::filled(n, Coords::default())),
+            spills: Shared::new(vec![Spill::default(); zones]),
+            zone_of_column,
+        };
+        for i in 0..n as u32 {
+            let (cx, cy) = self.coords(i);
+            grid.insert(i, cx, cy);
+        }
+        grid
+    }
+
+    /// Another handle on the same grid, for a lane of the parallel engine.
+    ///
+    /// # Safety
+    /// As [`Shared::alias`]: the alias must not outlive `self`, and no cell, disk's
+    /// coordinates or spill table may be written through one handle while it is used
+    /// through another.
+    pub unsafe fn alias(&self) -> CellGrid {
+        CellGrid {
+            nc: self.nc,
+            width: self.width,
+            cells: self.cells.alias(),
+            coords: self.coords.alias(),
+            spills: self.spills.alias(),
+            zone_of_column: self.zone_of_column.clone(),
+        }
+    }
+
+    /// The spill table of `cell`'s zone.
+    #[inline]
+    fn spill(&self, cell: u32) -> &Spill {
+        &self.spills[self.zone_of_column[(cell % self.nc) as usize] as usize]
+    }
+
+    #[inline]
+    fn spill_mut(&mut self, cell: u32) -> &mut Spill {
+        let zone = self.zone_of_column[(cell % self.nc) as usize] as usize;
+        &mut self.spills[zone]
     }
 
     /// The cells per side [`CellGrid::new`] makes for these arguments.
@@ -107,7 +204,7 @@ impl CellGrid {
     /// The coordinates disk `i` is filed under.
     #[inline]
     pub fn coords(&self, i: u32) -> (i32, i32) {
-        self.coords[i as usize]
+        self.coords[i as usize].get()
     }
 
     /// Whether disks `i` and `j` are filed at most `reach` cells apart along each axis
@@ -149,7 +246,7 @@ impl CellGrid {
     /// Files disk `i` (in no cell yet) under coordinates (cx, cy).
     #[inline]
     pub fn insert(&mut self, i: u32, cx: i32, cy: i32) {
-        self.coords[i as usize] = (cx, cy);
+        self.coords[i as usize].set((cx, cy));
         let index = self.index(cx, cy);
         let cell = &mut self.cells[index as usize];
         let n = cell.n as usize;
@@ -157,7 +254,7 @@ impl CellGrid {
         if n < INLINE {
             cell.ids[n] = i;
         } else {
-            self.spill.push(index, i);
+            self.spill_mut(index).push(index, i);
         }
     }
 
@@ -177,14 +274,14 @@ impl CellGrid {
             return;
         }
         if let Some(p) = cell.ids.iter().position(|&j| j == i) {
-            let last = self.spill.pop(index);
+            let last = self.spill_mut(index).pop(index);
             debug_assert!(
                 last.is_some(),
                 "crowded cell {index} has no spilled members"
             );
-            cell.ids[p] = last.unwrap_or(NONE);
+            self.cells[index as usize].ids[p] = last.unwrap_or(NONE);
         } else {
-            let found = self.spill.remove(index, i);
+            let found = self.spill_mut(index).remove(index, i);
             debug_assert!(found, "disk {i} is not in its cell {index}");
         }
     }
@@ -194,7 +291,7 @@ impl CellGrid {
     pub fn move_to(&mut self, i: u32, cx: i32, cy: i32) {
         let (ox, oy) = self.coords(i);
         if self.index(ox, oy) == self.index(cx, cy) {
-            self.coords[i as usize] = (cx, cy);
+            self.coords[i as usize].set((cx, cy));
         } else {
             self.remove(i);
             self.insert(i, cx, cy);
@@ -211,7 +308,7 @@ impl CellGrid {
         out[k..k + INLINE].copy_from_slice(&c.ids);
         let n = c.n as usize;
         if n > INLINE {
-            self.spill.extend_into(cell, extra);
+            self.spill(cell).extend_into(cell, extra);
         }
         k + n.min(INLINE)
     }
@@ -246,7 +343,7 @@ impl CellGrid {
             f(j);
         }
         if n > INLINE {
-            self.spill.for_each(cell, f);
+            self.spill(cell).for_each(cell, f);
         }
     }
 
@@ -319,7 +416,7 @@ mod tests {
             g.move_to(i, cx, cy);
             cell_of[i as usize] = g.index(cx, cy);
             if step % 97 == 0 {
-                saw_crowded |= g.cells.iter().any(|c| c.n as usize > INLINE);
+                saw_crowded |= g.cells.as_slice().iter().any(|c| c.n as usize > INLINE);
                 for c in 0..16 {
                     let want: Vec<u32> = (0..n).filter(|&j| cell_of[j as usize] == c).collect();
                     assert_eq!(sorted(g.members(c)), want, "cell {c} at step {step}");
@@ -334,8 +431,16 @@ mod tests {
         }
         // The side table was used and checked, and it holds exactly the crowded cells.
         assert!(saw_crowded, "no cell ever held more than {INLINE} disks");
-        let crowded = g.cells.iter().filter(|c| c.n as usize > INLINE).count();
-        assert_eq!(g.spill.cells(), crowded);
+        let crowded = g
+            .cells
+            .as_slice()
+            .iter()
+            .filter(|c| c.n as usize > INLINE)
+            .count();
+        assert_eq!(
+            g.spills.as_slice().iter().map(Spill::cells).sum::<usize>(),
+            crowded
+        );
     }
 
     #[test]

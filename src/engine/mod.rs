@@ -49,8 +49,10 @@ pub mod cells;
 mod disk;
 pub mod earliest;
 pub mod memory;
+pub mod parallel;
 pub mod queue;
 pub mod select;
+pub mod shared;
 pub mod spill;
 pub mod view;
 
@@ -60,8 +62,11 @@ pub use crate::engine::disk::Disk;
 use crate::engine::disk::Prediction;
 use crate::engine::earliest::Earliest;
 use crate::engine::memory::prefetch;
+use crate::engine::parallel::board::Skip;
+use crate::engine::parallel::part::Part;
 use crate::engine::queue::EventQueue;
 use crate::engine::select::select;
+use crate::engine::shared::Shared;
 use crate::engine::view::{CollisionEvent, Derived, StateView};
 use crate::physics::collision::{
     collide, energy_loss, pair_contact_time, pair_contact_times2, DiskState,
@@ -234,6 +239,11 @@ pub fn crossing_margin(width: f64, sigma: f64, nc: u32) -> f64 {
 /// inner disks without looking across its edges.
 pub const KEPT_REACH: u32 = 2;
 
+/// How many cells apart (along each axis) the two disks of a valid collision can be filed:
+/// they touch, each is filed within a margin of less than half a cell of where it is,
+/// and cells are at least a diameter wide.
+pub const PARTNER_REACH: u32 = 2;
+
 /// A crossing step (±1, 0) or (0, ±1) in two bits: bit 1 the axis (set: y), bit 0 the sign
 /// (set: −).
 #[inline]
@@ -276,16 +286,6 @@ impl Gathered {
     }
 }
 
-/// A pair whose predicted contact turned out to be a tangent pass: not predicted again
-/// until one of the two collides.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct Skip {
-    i: u32,
-    i_count: u32,
-    j: u32,
-    j_count: u32,
-}
-
 /// Scheduled events that are not a disk's.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Scheduled {
@@ -325,6 +325,92 @@ pub struct Counters {
     pub regrids: u64,
 }
 
+/// What the run driver needs of an engine: the serial [`Engine`] and the
+/// [`parallel::ParallelEngine`] give the same answers in the same order.
+pub trait Stepper {
+    /// Runs events until one worth reporting: a collision, a scheduled event, or the end.
+    fn next_event(&mut self) -> Event;
+    /// Schedules (or, with +∞, cancels) a non-disk event.
+    fn schedule(&mut self, what: Scheduled, t: f64);
+    /// Makes the state whole at the last event reported, before it is read after a
+    /// collision (the parallel engine's lanes may have run ahead; the serial engine is
+    /// always whole).
+    fn settle(&mut self);
+    /// Current simulated time.
+    fn now(&self) -> f64;
+    /// Number of disks.
+    fn len(&self) -> usize;
+    /// Whether there are no disks (never, for a validated config).
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Work counters.
+    fn counters(&self) -> Counters;
+    /// Energy dissipated so far (running sum of the collision losses).
+    fn dissipated(&self) -> f64;
+    /// Kinetic energy tracked incrementally (initial value minus the losses); cheap.
+    fn kinetic_energy_running(&self) -> f64;
+    /// Kinetic energy and total momentum, summed afresh over the disks.
+    fn kinetic_energy_and_momentum(&self) -> (f64, Vec2);
+    /// Kinetic energy Σ ½ m v², summed afresh.
+    fn kinetic_energy(&self) -> f64 {
+        self.kinetic_energy_and_momentum().0
+    }
+    /// Total momentum Σ m v.
+    fn momentum(&self) -> Vec2 {
+        self.kinetic_energy_and_momentum().1
+    }
+    /// Derived parameters.
+    fn derived(&self, config: &Config) -> Derived;
+    /// Borrowed view of the full state (whole after [`Stepper::settle`], or at a
+    /// scheduled event).
+    fn state(&self) -> StateView<'_>;
+    /// Whether no disk has any event left (all at rest).
+    fn idle(&self) -> bool;
+    /// Smallest centre distance over all pairs, by brute force (for checks).
+    fn closest_pair(&self) -> (f64, u32, u32);
+}
+
+impl Stepper for Engine {
+    fn next_event(&mut self) -> Event {
+        Engine::next_event(self)
+    }
+    fn schedule(&mut self, what: Scheduled, t: f64) {
+        Engine::schedule(self, what, t)
+    }
+    fn settle(&mut self) {}
+    fn now(&self) -> f64 {
+        Engine::now(self)
+    }
+    fn len(&self) -> usize {
+        Engine::len(self)
+    }
+    fn counters(&self) -> Counters {
+        Engine::counters(self)
+    }
+    fn dissipated(&self) -> f64 {
+        Engine::dissipated(self)
+    }
+    fn kinetic_energy_running(&self) -> f64 {
+        Engine::kinetic_energy_running(self)
+    }
+    fn kinetic_energy_and_momentum(&self) -> (f64, Vec2) {
+        Engine::kinetic_energy_and_momentum(self)
+    }
+    fn derived(&self, config: &Config) -> Derived {
+        Engine::derived(self, config)
+    }
+    fn state(&self) -> StateView<'_> {
+        Engine::state(self)
+    }
+    fn idle(&self) -> bool {
+        Engine::idle(self)
+    }
+    fn closest_pair(&self) -> (f64, u32, u32) {
+        Engine::closest_pair(self)
+    }
+}
+
 /// The simulation state and its scheduler.
 #[derive(Debug, Clone)]
 pub struct Engine {
@@ -335,7 +421,7 @@ pub struct Engine {
     law: Law,
     n: usize,
     now: f64,
-    disks: Vec<Disk>,
+    disks: Shared<Disk>,
     // Each disk filed under its cell coordinates, unwrapped, in its reference frame.
     cells: CellGrid,
     // How far past its cell's edges a disk flies before it is filed in the next cell.
@@ -350,7 +436,7 @@ pub struct Engine {
     look_ahead: bool,
     // Each disk's next crossing step, as `encode_step` writes it (kept by
     // `schedule_disk`, read by `cross` and `prefetch_crossing`).
-    steps: Vec<u8>,
+    steps: Shared<u8>,
     // Tangent passes in force (almost always none).
     skips: Vec<Skip>,
     // Buffers for the members of crowded cells a scan gathers, kept so that a scan does
@@ -360,6 +446,9 @@ pub struct Engine {
     counters: Counters,
     kinetic: f64,
     dissipated: f64,
+    // Set for a lane of the parallel engine: where its events route their disks' queue
+    // entries and find the tangent passes (`crate::engine::parallel`).
+    part: Option<Box<Part>>,
 }
 
 impl Engine {
@@ -422,13 +511,13 @@ impl Engine {
             law: config.restitution,
             n,
             now,
-            disks,
+            disks: Shared::new(disks),
             margin: crossing_margin(cells.width, config.sigma, cells.nc),
             base_width: cells.width,
             cells,
             scanned: (0, 0),
             next_review: collisions + review_window(n),
-            steps: crate::engine::memory::filled(n, 0),
+            steps: Shared::new(crate::engine::memory::filled(n, 0)),
             look_ahead: n >= LOOK_AHEAD_MIN_DISKS,
             skips: Vec::new(),
             crowded: Default::default(),
@@ -439,6 +528,7 @@ impl Engine {
             },
             kinetic: 0.0,
             dissipated,
+            part: None,
         };
         e.kinetic = e.kinetic_energy();
         e.file_and_predict_all();
@@ -546,7 +636,7 @@ impl Engine {
     /// pass over the disks (the energy samples need both).
     pub fn kinetic_energy_and_momentum(&self) -> (f64, Vec2) {
         let (mut s, mut p) = (0.0, Vec2::ZERO);
-        for d in &self.disks {
+        for d in self.disks.as_slice() {
             s += d.state.vx * d.state.vx + d.state.vy * d.state.vy;
             p += d.state.velocity();
         }
@@ -566,7 +656,12 @@ impl Engine {
 
     /// Borrowed view of the full state.
     pub fn state(&self) -> StateView<'_> {
-        StateView::new(self.now, self.bx.l, self.counters.collisions, &self.disks)
+        StateView::new(
+            self.now,
+            self.bx.l,
+            self.counters.collisions,
+            self.disks.as_slice(),
+        )
     }
 
     /// Whether no disk has any event left (all at rest): only scheduled events remain.
@@ -603,67 +698,93 @@ impl Engine {
                     Scheduled::Stop
                 });
             }
-            let i = slot;
-            // Whatever the event, it ends by rescheduling slot i; if it is a crossing, it
-            // reads the cells around the crossing.
-            self.queue.prefetch(i);
-            self.prefetch_crossing(i);
-            if self.look_ahead {
-                // The event after this one is most likely the runner-up's: the lines its
-                // start reads (cell coordinates, crossing step, record) are requested
-                // now, by address alone, so that nothing here waits for them.
-                let r = self.queue.runner_up();
-                if r < self.n {
-                    self.cells.prefetch_coords(r as u32);
-                    prefetch(&self.steps[r]);
-                    prefetch(&self.disks[r]);
+            if let Some(ev) = self.disk_event(slot) {
+                if self.counters.collisions >= self.next_review {
+                    self.review_grid();
                 }
+                return Event::Collision(ev);
             }
-            let next = self.disks[i].next;
-            if next.t == t {
-                // The collision (it wins a tie with the crossing). Whether it is still
-                // valid or not, disk i is planned afresh from its 3 × 3 block: those cells
-                // load while the partner's record does. (The plan computes the block
-                // again: a collision may re-file the disk in a neighbouring cell.)
-                let j = next.partner as usize;
-                self.queue.prefetch(j);
-                prefetch(&self.disks[j]);
-                self.cells.prefetch_coords(j as u32);
-                let (block, k) = self.block(i);
-                for &c in &block[..k] {
-                    self.cells.prefetch_cell(c);
-                }
-                if self.disks[j].state.count != next.partner_count {
-                    self.counters.invalidated += 1;
-                    self.predict(i);
-                    continue;
-                }
-                if let Some(ev) = self.collide(i, j) {
-                    if self.counters.collisions >= self.next_review {
-                        self.review_grid();
-                    }
-                    return Event::Collision(ev);
-                }
-                // Not approaching after all (a tangent pass, or round-off at grazing
-                // incidence): the prediction is a function of the two states, so drop
-                // this pair until one of them changes, or it would come straight back.
-                let (ci, cj) = (self.disks[i].state.count, self.disks[j].state.count);
+        }
+    }
+
+    /// Runs disk `i`'s event, due now: its collision if still valid (returned), else its
+    /// fresh plan, or its cell crossing.
+    #[inline]
+    fn disk_event(&mut self, i: usize) -> Option<CollisionEvent> {
+        let t = self.now;
+        // Whatever the event, it ends by rescheduling slot i; if it is a crossing, it
+        // reads the cells around the crossing.
+        self.queue.prefetch(i);
+        self.prefetch_crossing(i);
+        if self.look_ahead {
+            // The event after this one is most likely the runner-up's: the lines its
+            // start reads (cell coordinates, crossing step, record) are requested
+            // now, by address alone, so that nothing here waits for them.
+            let r = self.queue.runner_up();
+            if r < self.n {
+                self.cells.prefetch_coords(r as u32);
+                prefetch(&self.steps[r]);
+                prefetch(&self.disks[r]);
+            }
+        }
+        let next = self.disks[i].next;
+        if next.t != t {
+            self.cross(i);
+            return None;
+        }
+        // The collision (it wins a tie with the crossing). Whether it is still valid or
+        // not, disk i is planned afresh from its 3 × 3 block: those cells load while the
+        // partner's record does. (The plan computes the block again: a collision may
+        // re-file the disk in a neighbouring cell.)
+        let j = next.partner as usize;
+        self.queue.prefetch(j);
+        prefetch(&self.disks[j]);
+        self.cells.prefetch_coords(j as u32);
+        let (block, k) = self.block(i);
+        for &c in &block[..k] {
+            self.cells.prefetch_cell(c);
+        }
+        // A valid partner is filed within two cells (it touches disk i now), so one
+        // filed farther has collided since, whatever its count says; the parallel engine
+        // relies on this to leave the records of far disks unread.
+        if !self.cells.within(i as u32, j as u32, PARTNER_REACH)
+            || self.disks[j].state.count != next.partner_count
+        {
+            self.counters.invalidated += 1;
+            self.predict(i);
+            return None;
+        }
+        if let Some(ev) = self.collide(i, j) {
+            return Some(ev);
+        }
+        // Not approaching after all (a tangent pass, or round-off at grazing incidence):
+        // the prediction is a function of the two states, so drop this pair until one of
+        // them changes, or it would come straight back.
+        self.pass_tangent(i, j);
+        None
+    }
+
+    /// Drops the pair (i, j) until one of the two collides (see [`Skip`]) and plans disk
+    /// `i` afresh.
+    fn pass_tangent(&mut self, i: usize, j: usize) {
+        let skip = Skip {
+            i: i as u32,
+            i_count: self.disks[i].state.count,
+            j: j as u32,
+            j_count: self.disks[j].state.count,
+        };
+        match self.part.as_deref_mut() {
+            None => {
                 let disks = &self.disks;
                 self.skips.retain(|s| {
                     disks[s.i as usize].state.count == s.i_count
                         && disks[s.j as usize].state.count == s.j_count
                 });
-                self.skips.push(Skip {
-                    i: i as u32,
-                    i_count: ci,
-                    j: j as u32,
-                    j_count: cj,
-                });
-                self.predict(i);
-            } else {
-                self.cross(i);
+                self.skips.push(skip);
             }
+            Some(part) => part.pass_tangent(skip),
         }
+        self.predict(i);
     }
 
     /// Moves disk `i` into the neighbouring cell it is crossing into, then updates its
@@ -787,7 +908,11 @@ impl Engine {
         self.disks[i].next = next;
         let (crossing_t, step) = self.next_crossing(i);
         self.steps[i] = step;
-        self.queue.set(i, next.t.min(crossing_t));
+        let t = next.t.min(crossing_t);
+        match self.part.as_deref_mut() {
+            None => self.queue.set(i, t),
+            Some(part) => part.route(&mut self.queue, &self.cells, i, t),
+        }
     }
 
     /// The cells of disk `i`'s 3 × 3 block, each once (fewer than 9 when the grid has
@@ -941,8 +1066,11 @@ impl Engine {
         // computed without short-circuits and applied as selections (conditional moves).
         let tie = (t == next.t) & (t != f64::INFINITY) & (j < next.partner);
         let take = ((t < next.t) | tie) & !self.skipped(i, j);
-        // Partner u32::MAX (no pair) is never taken; its count is not read.
-        let count = self.disks[(j as usize).min(self.n - 1)].state.count;
+        // Partner u32::MAX (no pair) is never taken; its count is not used.
+        // (The record read for no pair is disk i's own: in the parallel engine another
+        // lane may be writing any other.)
+        let k = if (j as usize) < self.n { j as usize } else { i };
+        let count = self.disks[k].state.count;
         next.t = select(take, t, next.t);
         next.partner = std::hint::select_unpredictable(take, j, next.partner);
         next.partner_count = std::hint::select_unpredictable(take, count, next.partner_count);
@@ -951,6 +1079,9 @@ impl Engine {
     /// Whether the pair (i, j) is a tangent pass still in force.
     #[inline]
     fn skipped(&self, i: usize, j: u32) -> bool {
+        if let Some(part) = self.part.as_deref() {
+            return part.skipped(i as u32, j, |k| self.disks[k as usize].state.count);
+        }
         !self.skips.is_empty()
             && self.skips.iter().any(|s| {
                 s.i as usize == i

@@ -2,7 +2,7 @@
 //! no two disks overlap, the energy bookkeeping holds, momentum is conserved. The checks
 //! read the engine's state and never change it, so a checked run records the same log.
 
-use crate::engine::Engine;
+use crate::engine::Stepper;
 use crate::physics::geometry::Vec2;
 
 /// Relative tolerance of every check.
@@ -39,7 +39,7 @@ pub struct Checker {
 impl Checker {
     /// A checker for `engine` as it stands now (the reference for energy and momentum),
     /// checking every `every` collisions.
-    pub fn new(engine: &Engine, sigma: f64, mass: f64, every: u64) -> Self {
+    pub fn new(engine: &impl Stepper, sigma: f64, mass: f64, every: u64) -> Self {
         let energy0 = engine.kinetic_energy();
         let n = engine.len() as f64;
         Checker {
@@ -63,7 +63,7 @@ impl Checker {
     /// Runs every check on `engine` after `collisions` collisions: the closest pair by
     /// brute force over a freshly built cell grid, E(t) + D(t) − D(0) = E(0), and
     /// P(t) = P(0), each to [`TOLERANCE`]. `Err` says what failed (also kept in the report).
-    pub fn check(&mut self, engine: &Engine, collisions: u64) -> Result<(), String> {
+    pub fn check(&mut self, engine: &impl Stepper, collisions: u64) -> Result<(), String> {
         let r = &mut self.report;
         let (d, i, j) = engine.closest_pair();
         let d = d / self.sigma;

@@ -20,7 +20,8 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use crate::config::Config;
-use crate::engine::{Engine, Event, Scheduled};
+use crate::engine::parallel::ParallelEngine;
+use crate::engine::{Engine, Event, Scheduled, Stepper};
 use crate::error::Error;
 use crate::error::Result;
 use crate::physics::collision::DiskState;
@@ -85,7 +86,7 @@ pub struct Control {
     pub check_every: Option<u64>,
 }
 
-fn take_sample(engine: &Engine, n: u64, grid: &str) -> EnergySample {
+fn take_sample(engine: &impl Stepper, n: u64, grid: &str) -> EnergySample {
     let (e, p) = engine.kinetic_energy_and_momentum();
     let c = engine.counters();
     EnergySample {
@@ -108,6 +109,7 @@ pub struct Simulation {
     config: Config,
     engine: Engine,
     resumed_from: Option<(ResumedFrom, u64)>,
+    threads: usize,
 }
 
 impl Simulation {
@@ -119,6 +121,7 @@ impl Simulation {
             config: config.clone(),
             engine: Engine::new(config, &init),
             resumed_from: None,
+            threads: 1,
         })
     }
 
@@ -151,6 +154,7 @@ impl Simulation {
             config: config.clone(),
             engine,
             resumed_from: Some((from, index)),
+            threads: 1,
         })
     }
 
@@ -159,15 +163,22 @@ impl Simulation {
         &self.engine
     }
 
+    /// Runs the events on `threads` threads (the parallel engine, whose every output is
+    /// the serial engine's), where the grid is wide enough for that many strips, or as
+    /// many as it is; 1 (the default): the serial engine.
+    pub fn with_threads(mut self, threads: usize) -> Self {
+        self.threads = threads.max(1);
+        self
+    }
+
     /// Runs to the first stop condition; see [`simulate`].
     pub fn run<O: Observer>(self, observer: &mut O, control: &Control) -> Result<RunEnd> {
-        run_engine(
-            &self.config,
-            self.engine,
-            self.resumed_from,
-            observer,
-            control,
-        )
+        match ParallelEngine::new(self.engine, self.threads) {
+            Ok(parallel) => {
+                run_engine(&self.config, parallel, self.resumed_from, observer, control)
+            }
+            Err(serial) => run_engine(&self.config, *serial, self.resumed_from, observer, control),
+        }
     }
 }
 
@@ -205,9 +216,9 @@ fn sampling_warning(config: &Config, samples: u64, collisions: u64, t: f64) -> O
     })
 }
 
-fn run_engine<O: Observer>(
+fn run_engine<E: Stepper, O: Observer>(
     config: &Config,
-    mut engine: Engine,
+    mut engine: E,
     resumed_from: Option<(ResumedFrom, u64)>,
     observer: &mut O,
     control: &Control,
@@ -257,13 +268,17 @@ fn run_engine<O: Observer>(
                     observer.collision(&ev)?;
                     let c = ev.index + 1;
                     if c >= marks.next() {
+                        engine.settle();
                         observer.snapshot(first_snapshot + snapshots, &engine.state())?;
                         snapshots += 1;
                         last_snapshot_collisions = Some(c);
                         marks.pass(c);
                     }
                     if let (Some(k), Some(checker)) = (check_every, checker.as_mut()) {
-                        if c % k == 0 && checker.check(&engine, c).is_err() {
+                        if c % k == 0 && {
+                            engine.settle();
+                            checker.check(&engine, c).is_err()
+                        } {
                             return Ok(StopReason::CheckFailed);
                         }
                     }
@@ -314,6 +329,7 @@ fn run_engine<O: Observer>(
     })();
 
     // The end: a last sample and snapshot, unless the run stopped on an observer error.
+    engine.settle();
     let (stop_reason, mut error) = match outcome {
         Ok(reason) => (reason, None),
         Err(e) => (StopReason::ObserverError, Some(e)),

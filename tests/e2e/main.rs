@@ -15,6 +15,7 @@ mod layers;
 mod levels;
 mod log;
 mod mutation;
+mod parallel;
 mod physics;
 mod pieces;
 mod render;

@@ -402,7 +402,7 @@ fn touching_and_round_off_overlapping_pairs_at_the_start() {
 
 /// The next collision of `disks` after `now` by brute force: every pair, in each of the
 /// nine periodic images around the one nearest at `now`. Returns (t, i, j), i < j.
-fn next_collision_brute_force(
+pub(crate) fn next_collision_brute_force(
     disks: &[granlog::physics::collision::DiskState],
     bx: &granlog::physics::geometry::PeriodicBox,
     sigma: f64,

@@ -120,6 +120,12 @@ pub struct RunArgs {
     /// ends the run (log finalized, exit 1). The log is the same as without checks.
     #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..))]
     check_every: Option<u64>,
+    /// Run the events on P threads: the box is cut into P strips, one thread each. The
+    /// log is byte for byte the one a single thread records. Where the grid is too
+    /// narrow for P strips of 36 cells, fewer (a single thread below N ≈ 4·10⁴ at η = 0.1).
+    #[arg(long, value_name = "P", default_value_t = 1,
+          value_parser = clap::value_parser!(u16).range(1..=255))]
+    threads: u16,
 }
 
 /// A grid spacing given on the command line: a number, or `none` for no such grid.
@@ -393,6 +399,7 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
             Simulation::resume(&config, from, snap.disks(), dissipated)?
         }
     };
+    let sim = sim.with_threads(args.threads as usize);
     let first = sim.engine().counters().collisions;
     setup.finish();
     let setup_seconds = started.elapsed().as_secs_f64();

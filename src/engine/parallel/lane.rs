@@ -1,0 +1,362 @@
+//! One lane of the parallel engine: a thread that runs the events of the disks filed in
+//! one strip, inner events on its own and edge events when no neighbour can still have an
+//! earlier one (the rule of `crate::engine::parallel`). Keeps what undoes each event it
+//! runs, so that the coordinator can take the lanes back to any event it handed on.
+//!
+//! A lane runs its events through the serial engine's own code (an [`Engine`] whose
+//! arrays alias the coordinator's), with the hooks of [`Part`].
+
+use std::collections::VecDeque;
+use std::sync::atomic::Ordering;
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::Duration;
+
+use crate::engine::disk::Disk;
+use crate::engine::parallel::board::{Board, Key, LaneBoard, Record, Skip};
+use crate::engine::parallel::part::Part;
+use crate::engine::{Counters, Engine, PARTNER_REACH};
+
+/// Records a lane keeps before handing them to the coordinator.
+const BATCH: usize = 256;
+
+/// Undo entries past which a lane waits for the coordinator to catch up (it has not
+/// taken the lane's records, so they cannot be let go).
+const MAX_UNDO: usize = 1 << 16;
+
+/// A disk as it was before an event changed it.
+#[derive(Debug, Clone, Copy)]
+struct Saved {
+    id: u32,
+    disk: Disk,
+    coords: (i32, i32),
+    step: u8,
+    /// Its entry in this lane's queue.
+    slot: f64,
+}
+
+/// What undoes one step of a lane.
+// Kept by value in the lane's log, one per event: boxing the large variant would
+// allocate on every event.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy)]
+enum Undo {
+    /// An event this lane ran.
+    Event {
+        key: Key,
+        saved: [Option<Saved>; 2],
+        counters: Counters,
+        scanned: (u64, u64),
+        skip: Option<Skip>,
+    },
+    /// Mail this lane applied: disk `id`'s entry before it.
+    Mail { key: Key, id: u32, old: f64 },
+}
+
+impl Undo {
+    fn key(&self) -> Key {
+        match *self {
+            Undo::Event { key, .. } | Undo::Mail { key, .. } => key,
+        }
+    }
+}
+
+/// A lane's state, held by its thread while it runs.
+#[derive(Debug)]
+pub struct Core {
+    /// The lane's engine: its own queue and counters, the shared arrays.
+    pub(super) eng: Engine,
+    undo: VecDeque<Undo>,
+    /// Records not yet handed to the coordinator.
+    records: Vec<Record>,
+    /// Events run since the undo log was last trimmed.
+    since_trim: u32,
+}
+
+/// One lane.
+#[derive(Debug)]
+pub struct Lane {
+    /// Its state.
+    pub(super) core: Mutex<Core>,
+}
+
+impl Lane {
+    /// A lane running `eng`'s queue.
+    pub fn new(eng: Engine) -> Self {
+        Lane {
+            core: Mutex::new(Core {
+                eng,
+                undo: VecDeque::new(),
+                records: Vec::new(),
+                since_trim: 0,
+            }),
+        }
+    }
+
+    /// Its state (a poisoned lock is taken over: a lane that panicked has stopped the run).
+    pub fn core(&self) -> MutexGuard<'_, Core> {
+        self.core.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+impl Core {
+    fn part(&self) -> &Part {
+        self.eng
+            .part
+            .as_deref()
+            .expect("a lane's engine has its part")
+    }
+
+    /// The key of the lane's next event.
+    pub(super) fn next_key(&self) -> Key {
+        let (slot, t) = self.eng.queue.peek();
+        if t == f64::INFINITY {
+            Key::NEVER
+        } else {
+            Key {
+                t,
+                slot: slot as u32,
+            }
+        }
+    }
+
+    /// Applies the lane's mail to its queue, first lowering its published clock and the
+    /// coordinator's bound to the earliest event it brings.
+    fn apply_mail(&mut self, lb: &LaneBoard) {
+        let mail = {
+            let mut post = lb.post();
+            let m = post.mail_min;
+            post.mail_min = Key::NEVER;
+            lb.has_mail.store(false, Ordering::Release);
+            lb.clock.store(lb.clock.load().min(m));
+            post.flushed = post.flushed.min(m);
+            std::mem::take(&mut post.mail)
+        };
+        for m in mail {
+            let old = self.eng.queue.time(m.id as usize);
+            self.eng.queue.set(m.id as usize, m.t);
+            self.undo.push_back(Undo::Mail {
+                key: m.by,
+                id: m.id,
+                old,
+            });
+        }
+    }
+
+    /// Hands the lane's records to the coordinator, with the bound of those to come.
+    fn flush(&mut self, board: &Board, lb: &LaneBoard) {
+        let next = self.next_key();
+        {
+            let mut post = lb.post();
+            post.records.append(&mut self.records);
+            post.flushed = next;
+        }
+        board.notify_progress();
+    }
+
+    /// Whether an edge event with key `key` may run: no neighbour can still run an
+    /// event before it.
+    fn safe(&self, board: &Board, key: Key) -> bool {
+        let part = self.part();
+        let [l, r] = part.strips.neighbours(part.me);
+        [l, r]
+            .into_iter()
+            .filter(|&v| v != part.me)
+            .all(|v| key.before(board.lanes[v].horizon()))
+    }
+
+    fn save(&self, id: usize) -> Saved {
+        let e = &self.eng;
+        Saved {
+            id: id as u32,
+            disk: e.disks[id],
+            coords: e.cells.coords(id as u32),
+            step: e.steps[id],
+            slot: e.queue.time(id),
+        }
+    }
+
+    /// Runs disk `slot`'s event, due at `key.t`, keeping what undoes it.
+    fn run_event(&mut self, key: Key) {
+        let i = key.slot as usize;
+        let next = self.eng.disks[i].next;
+        // The partner is written only if the collision is valid, which needs it filed
+        // near; a far partner's record is not read.
+        let j = (next.t == key.t && self.eng.cells.within(key.slot, next.partner, PARTNER_REACH))
+            .then_some(next.partner as usize);
+        let saved = [Some(self.save(i)), j.map(|j| self.save(j))];
+        let strip = |id: usize| {
+            let c = &self.eng.cells;
+            let strips = &self.part().strips;
+            strips.strip_of(c.wrap(c.coords(id as u32).0))
+        };
+        let before = [
+            (i as u32, strip(i)),
+            j.map_or((u32::MAX, 0), |j| (j as u32, strip(j))),
+        ];
+        let (counters, scanned) = (self.eng.counters, self.eng.scanned);
+        {
+            let part = self
+                .eng
+                .part
+                .as_deref_mut()
+                .expect("a lane's engine has its part");
+            part.key = key;
+            part.before = before;
+            part.pushed = None;
+        }
+        self.eng.now = key.t;
+        self.eng.counters.events += 1;
+        let ev = self.eng.disk_event(i);
+        let skip = self.part().pushed;
+        self.undo.push_back(Undo::Event {
+            key,
+            saved,
+            counters,
+            scanned,
+            skip,
+        });
+        if let Some(ev) = ev {
+            self.records.push((key, ev));
+        }
+    }
+
+    /// Lets go of what undoes events the coordinator has handed on.
+    fn trim(&mut self, board: &Board) {
+        let consumed = board.consumed.load();
+        while self.undo.front().is_some_and(|u| !consumed.before(u.key())) {
+            self.undo.pop_front();
+        }
+        self.since_trim = 0;
+    }
+
+    /// The steps with a key after `key`, each with its key and its place in the lane's
+    /// order, for the coordinator to undo latest first across the lanes.
+    pub(super) fn undo_after(&self, key: Key) -> Vec<(Key, u64, UndoStep)> {
+        let mut out = Vec::new();
+        for (k, u) in self.undo.iter().enumerate() {
+            if key.before(u.key()) {
+                out.push((u.key(), k as u64, UndoStep(*u)));
+            }
+        }
+        out
+    }
+
+    /// Applies one undo step (see [`Core::undo_after`]).
+    pub(super) fn apply_undo(&mut self, step: &UndoStep, board: &Board) {
+        match step.0 {
+            Undo::Event {
+                saved,
+                counters,
+                scanned,
+                skip,
+                ..
+            } => {
+                for s in saved.iter().rev().flatten() {
+                    let id = s.id as usize;
+                    self.eng.disks[id] = s.disk;
+                    self.eng.cells.move_to(s.id, s.coords.0, s.coords.1);
+                    self.eng.steps[id] = s.step;
+                    self.eng.queue.set(id, s.slot);
+                }
+                self.eng.counters = counters;
+                self.eng.scanned = scanned;
+                if let Some(skip) = skip {
+                    board.skips.remove(skip);
+                }
+            }
+            Undo::Mail { id, old, .. } => self.eng.queue.set(id as usize, old),
+        }
+    }
+
+    /// After a rollback to `key`: forgets the undone steps and the records after it.
+    pub(super) fn forget_after(&mut self, key: Key) {
+        self.undo.clear();
+        self.records.retain(|r| !key.before(r.0));
+    }
+}
+
+/// One undo step, for the coordinator to order across lanes.
+#[derive(Debug, Clone, Copy)]
+pub struct UndoStep(Undo);
+
+/// How long a lane with nothing to run sleeps before it looks again (it is woken
+/// earlier by mail, a new horizon or the end of a pause).
+const NAP: Duration = Duration::from_micros(200);
+
+/// Spins a lane waits for a neighbour before it sleeps.
+const SPINS: u32 = 2000;
+
+/// The lane thread: runs lane `me` until the board says quit.
+pub fn run(board: Arc<Board>, lane: Arc<Lane>, me: usize) {
+    let lb = &board.lanes[me];
+    let mut core = lane.core();
+    let mut spins = 0u32;
+    loop {
+        if board.quit.load(Ordering::Acquire) {
+            core.flush(&board, lb);
+            return;
+        }
+        if board.pause.load(Ordering::Acquire) {
+            core.flush(&board, lb);
+            board.paused.fetch_add(1, Ordering::AcqRel);
+            board.notify_progress();
+            core = lb
+                .wake
+                .wait_while(core, |_| {
+                    board.pause.load(Ordering::Acquire) && !board.quit.load(Ordering::Acquire)
+                })
+                .unwrap_or_else(|e| e.into_inner());
+            board.paused.fetch_sub(1, Ordering::AcqRel);
+            continue;
+        }
+        if lb.has_mail.load(Ordering::Acquire) {
+            core.apply_mail(lb);
+        }
+        let key = core.next_key();
+        lb.clock.store(key);
+        for v in core.part().strips.neighbours(me) {
+            if v != me {
+                board.wake_if_past(v, key);
+            }
+        }
+        if core.since_trim >= 1024 || core.undo.len() >= MAX_UNDO {
+            core.trim(&board);
+        }
+        let blocked =
+            key == Key::NEVER || !key.before(board.horizon.load()) || core.undo.len() >= MAX_UNDO;
+        let edge = !blocked && {
+            let c = &core.eng.cells;
+            core.part().strips.is_edge(c.wrap(c.coords(key.slot).0))
+        };
+        let waiting = blocked || (edge && !core.safe(&board, key));
+        if waiting {
+            if !core.records.is_empty() || blocked {
+                core.flush(&board, lb);
+            }
+            spins += 1;
+            if blocked || spins > SPINS {
+                lb.waits_for.store(if blocked { Key::NEVER } else { key });
+                lb.sleeping.store(true, Ordering::Release);
+                core = lb
+                    .wake
+                    .wait_timeout(core, NAP)
+                    .unwrap_or_else(|e| e.into_inner())
+                    .0;
+                lb.sleeping.store(false, Ordering::Release);
+            } else {
+                std::hint::spin_loop();
+            }
+            continue;
+        }
+        spins = 0;
+        if edge && lb.has_mail.load(Ordering::Acquire) {
+            // Mail that arrived while the lane waited may hold an earlier event.
+            continue;
+        }
+        core.run_event(key);
+        core.since_trim += 1;
+        if core.records.len() >= BATCH {
+            core.flush(&board, lb);
+        }
+    }
+}
