@@ -31,6 +31,16 @@ impl Key {
         self.t < other.t || (self.t == other.t && self.slot < other.slot)
     }
 
+    /// The later of the two.
+    #[inline]
+    pub fn max_key(self, other: Key) -> Key {
+        if self.before(other) {
+            other
+        } else {
+            self
+        }
+    }
+
     /// The earlier of the two.
     #[inline]
     pub fn min(self, other: Key) -> Key {

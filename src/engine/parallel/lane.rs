@@ -14,6 +14,7 @@ use std::time::Duration;
 use crate::engine::disk::Disk;
 use crate::engine::parallel::board::{Board, Key, LaneBoard, Record, Skip};
 use crate::engine::parallel::part::Part;
+use crate::engine::parallel::strips::REACH;
 use crate::engine::{Counters, Engine, PARTNER_REACH};
 
 /// Records a lane keeps before handing them to the coordinator.
@@ -21,7 +22,7 @@ const BATCH: usize = 256;
 
 /// Undo entries past which a lane waits for the coordinator to catch up (it has not
 /// taken the lane's records, so they cannot be let go).
-const MAX_UNDO: usize = 1 << 16;
+const MAX_UNDO: usize = 1 << 18;
 
 /// A disk as it was before an event changed it.
 #[derive(Debug, Clone, Copy)]
@@ -44,6 +45,7 @@ enum Undo {
     Event {
         key: Key,
         saved: [Option<Saved>; 2],
+        /// What the event added to the lane's counters and scan counts.
         counters: Counters,
         scanned: (u64, u64),
         skip: Option<Skip>,
@@ -66,10 +68,36 @@ pub struct Core {
     /// The lane's engine: its own queue and counters, the shared arrays.
     pub(super) eng: Engine,
     undo: VecDeque<Undo>,
+    /// The latest key run (since the last settle or partition): an event before it is
+    /// *late* (set up by mail after the lane ran past its time).
+    done: Key,
     /// Records not yet handed to the coordinator.
     records: Vec<Record>,
     /// Events run since the undo log was last trimmed.
     since_trim: u32,
+    /// What the lane did, for the measurements of docs/performance.md.
+    pub(super) stats: LaneStats,
+}
+
+/// What a lane did: its events, and how often and how long it waited.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LaneStats {
+    /// Inner events run.
+    pub inner: u64,
+    /// Edge events run.
+    pub edge: u64,
+    /// Edge events that had to wait for a neighbour.
+    pub edge_waits: u64,
+    /// Naps (waits past the spin).
+    pub naps: u64,
+    /// Time spent waiting, in seconds.
+    pub waited: f64,
+    /// Late events that met an event the lane had run after them (which it undid).
+    pub late_undone: u64,
+    /// Naps because the undo log was full (the coordinator had not caught up).
+    pub full: u64,
+    /// Naps at the horizon or with nothing to run.
+    pub idle: u64,
 }
 
 /// One lane.
@@ -86,8 +114,13 @@ impl Lane {
             core: Mutex::new(Core {
                 eng,
                 undo: VecDeque::new(),
+                done: Key {
+                    t: f64::NEG_INFINITY,
+                    slot: 0,
+                },
                 records: Vec::new(),
                 since_trim: 0,
+                stats: LaneStats::default(),
             }),
         }
     }
@@ -144,13 +177,75 @@ impl Core {
 
     /// Hands the lane's records to the coordinator, with the bound of those to come.
     fn flush(&mut self, board: &Board, lb: &LaneBoard) {
-        let next = self.next_key();
+        // Only records no late event can still take back: those before every
+        // neighbour's horizon (mail, hence late events, come at or after it).
+        let part = self.part();
+        let mut bound = self.next_key();
+        for v in part.strips.neighbours(part.me) {
+            if v != part.me {
+                bound = bound.min(board.lanes[v].horizon());
+            }
+        }
+        let (ready, kept): (Vec<Record>, Vec<Record>) = std::mem::take(&mut self.records)
+            .into_iter()
+            .partition(|r| r.0.before(bound));
+        self.records = kept;
         {
             let mut post = lb.post();
-            post.records.append(&mut self.records);
-            post.flushed = next;
+            post.records.extend(ready);
+            post.flushed = bound;
         }
         board.notify_progress();
+    }
+
+    /// Before a late event with key `key`: whether an event the lane ran after it touched
+    /// what it touches (both within [`REACH`] cells of their disks), and if so, undoes
+    /// every event the lane ran after it, so that it runs in the serial order.
+    fn undo_what_a_late_event_meets(&mut self, key: Key, board: &Board) {
+        let c = &self.eng.cells;
+        let (x, y) = c.coords(key.slot);
+        let apart = |a: i32, b: i32| {
+            let d = c.wrap(a - b);
+            d.min(c.nc - d)
+        };
+        let meets = self.undo.iter().any(|u| match u {
+            Undo::Event { key: k, saved, .. } if key.before(*k) => saved[0].is_some_and(|s| {
+                apart(s.coords.0, x) <= 2 * REACH && apart(s.coords.1, y) <= 2 * REACH
+            }),
+            _ => false,
+        });
+        if !meets {
+            return;
+        }
+        self.stats.late_undone += 1;
+        let mut later: Vec<(Key, usize)> = self
+            .undo
+            .iter()
+            .enumerate()
+            .filter(|(_, u)| matches!(u, Undo::Event { key: k, .. } if key.before(*k)))
+            .map(|(n, u)| (u.key(), n))
+            .collect();
+        later.sort_by(|a, b| {
+            if a.0.before(b.0) {
+                std::cmp::Ordering::Greater
+            } else if b.0.before(a.0) {
+                std::cmp::Ordering::Less
+            } else {
+                b.1.cmp(&a.1)
+            }
+        });
+        for &(_, n) in &later {
+            let step = UndoStep(self.undo[n]);
+            self.apply_undo(&step, board);
+        }
+        let gone: std::collections::HashSet<usize> = later.iter().map(|l| l.1).collect();
+        let mut n = 0;
+        self.undo.retain(|_| {
+            n += 1;
+            !gone.contains(&(n - 1))
+        });
+        self.records.retain(|r| !key.before(r.0));
+        self.done = key;
     }
 
     /// Whether an edge event with key `key` may run: no neighbour can still run an
@@ -208,6 +303,17 @@ impl Core {
         self.eng.counters.events += 1;
         let ev = self.eng.disk_event(i);
         let skip = self.part().pushed;
+        let (now, found) = (self.eng.counters, self.eng.scanned);
+        // What the event added to the counts (undone by subtraction: other steps may
+        // have run after it in the lane and stay).
+        let counters = Counters {
+            collisions: now.collisions - counters.collisions,
+            events: now.events - counters.events,
+            crossings: now.crossings - counters.crossings,
+            invalidated: now.invalidated - counters.invalidated,
+            regrids: 0,
+        };
+        let scanned = (found.0 - scanned.0, found.1 - scanned.1);
         self.undo.push_back(Undo::Event {
             key,
             saved,
@@ -258,8 +364,13 @@ impl Core {
                     self.eng.steps[id] = s.step;
                     self.eng.queue.set(id, s.slot);
                 }
-                self.eng.counters = counters;
-                self.eng.scanned = scanned;
+                let c = &mut self.eng.counters;
+                c.collisions -= counters.collisions;
+                c.events -= counters.events;
+                c.crossings -= counters.crossings;
+                c.invalidated -= counters.invalidated;
+                self.eng.scanned.0 -= scanned.0;
+                self.eng.scanned.1 -= scanned.1;
                 if let Some(skip) = skip {
                     board.skips.remove(skip);
                 }
@@ -271,6 +382,7 @@ impl Core {
     /// After a rollback to `key`: forgets the undone steps and the records after it.
     pub(super) fn forget_after(&mut self, key: Key) {
         self.undo.clear();
+        self.done = key;
         self.records.retain(|r| !key.before(r.0));
     }
 }
@@ -291,6 +403,8 @@ pub fn run(board: Arc<Board>, lane: Arc<Lane>, me: usize) {
     let lb = &board.lanes[me];
     let mut core = lane.core();
     let mut spins = 0u32;
+    let mut napped = false;
+    let mut wait_began = std::time::Instant::now();
     loop {
         if board.quit.load(Ordering::Acquire) {
             core.flush(&board, lb);
@@ -330,11 +444,27 @@ pub fn run(board: Arc<Board>, lane: Arc<Lane>, me: usize) {
         };
         let waiting = blocked || (edge && !core.safe(&board, key));
         if waiting {
-            if !core.records.is_empty() || blocked {
+            if spins == 0 {
+                wait_began = std::time::Instant::now();
+                if !blocked {
+                    core.stats.edge_waits += 1;
+                }
+            }
+            // The coordinator may be waiting for these records, or for this lane's bound
+            // to pass its horizon: handed over when the wait begins and after every nap
+            // (the neighbours' horizons, which bound it, may have moved).
+            if spins == 0 || napped {
                 core.flush(&board, lb);
             }
             spins += 1;
-            if blocked || spins > SPINS {
+            napped = blocked || spins > SPINS;
+            if napped {
+                core.stats.naps += 1;
+                if core.undo.len() >= MAX_UNDO {
+                    core.stats.full += 1;
+                } else if blocked {
+                    core.stats.idle += 1;
+                }
                 lb.waits_for.store(if blocked { Key::NEVER } else { key });
                 lb.sleeping.store(true, Ordering::Release);
                 core = lb
@@ -348,12 +478,25 @@ pub fn run(board: Arc<Board>, lane: Arc<Lane>, me: usize) {
             }
             continue;
         }
+        if spins > 0 {
+            core.stats.waited += wait_began.elapsed().as_secs_f64();
+        }
         spins = 0;
+        napped = false;
         if edge && lb.has_mail.load(Ordering::Acquire) {
             // Mail that arrived while the lane waited may hold an earlier event.
             continue;
         }
+        if key.before(core.done) {
+            core.undo_what_a_late_event_meets(key, &board);
+        }
         core.run_event(key);
+        core.done = core.done.max_key(key);
+        if edge {
+            core.stats.edge += 1;
+        } else {
+            core.stats.inner += 1;
+        }
         core.since_trim += 1;
         if core.records.len() >= BATCH {
             core.flush(&board, lb);

@@ -532,8 +532,20 @@ impl Stepper for ParallelEngine {
     }
 }
 
+impl ParallelEngine {
+    /// Each lane's work and waits so far.
+    pub fn lane_stats(&self) -> Vec<lane::LaneStats> {
+        self.cores().iter().map(|c| c.stats).collect()
+    }
+}
+
 impl Drop for ParallelEngine {
     fn drop(&mut self) {
+        if std::env::var_os("GRANLOG_LANE_STATS").is_some() {
+            for (s, st) in self.lane_stats().iter().enumerate() {
+                eprintln!("lane {s}: {st:?}");
+            }
+        }
         self.board.quit.store(true, Ordering::Release);
         self.board.pause.store(false, Ordering::Release);
         for lb in &self.board.lanes {

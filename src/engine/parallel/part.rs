@@ -38,13 +38,7 @@ impl Part {
     /// Files disk `i`'s next event, due at `t`, with the lane of the strip it is filed in
     /// now: this lane's queue, or mail to the other lane (and mail clearing its entry in
     /// the lane that had it).
-    pub(crate) fn route(
-        &mut self,
-        queue: &mut EventQueue,
-        cells: &CellGrid,
-        i: usize,
-        t: f64,
-    ) {
+    pub(crate) fn route(&mut self, queue: &mut EventQueue, cells: &CellGrid, i: usize, t: f64) {
         let (cx, _) = cells.coords(i as u32);
         let now = self.strips.strip_of(cells.wrap(cx));
         let was = self.strip_before(i as u32);
