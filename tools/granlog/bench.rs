@@ -40,6 +40,12 @@ pub struct BenchArgs {
     /// over pairs of runs made one after the other.
     #[arg(long, value_name = "GRANLOG")]
     baseline: Option<PathBuf>,
+    /// Run this binary's cases on P threads (`granlog run --threads P`); the baseline's
+    /// run as it runs by default (one thread). `--threads 2 --baseline <this binary>`
+    /// measures two threads against one in interleaved pairs.
+    #[arg(long, value_name = "P", default_value_t = 1,
+          value_parser = clap::value_parser!(u16).range(1..=255))]
+    threads: u16,
 }
 
 fn parse_count(s: &str) -> std::result::Result<u64, String> {
@@ -87,7 +93,9 @@ const CASES: [Case; 5] = [
 ];
 
 impl Case {
-    fn args(&self, log: Option<&std::path::Path>) -> Vec<String> {
+    /// The arguments of one run of this case on `threads` threads (none given for 1, so
+    /// that a baseline that has no `--threads` runs it).
+    fn args(&self, log: Option<&std::path::Path>, threads: u16) -> Vec<String> {
         let mut a: Vec<String> = [
             "run",
             "--json",
@@ -102,6 +110,9 @@ impl Case {
         .iter()
         .map(|s| s.to_string())
         .collect();
+        if threads > 1 {
+            a.extend(["--threads".into(), threads.to_string()]);
+        }
         match log {
             None => a.push("--no-record".into()),
             Some(p) => {
@@ -147,8 +158,9 @@ fn run_once(
     exe: &std::path::Path,
     case: &Case,
     log: Option<&std::path::Path>,
+    threads: u16,
 ) -> Result<RunReport> {
-    let args = case.args(log);
+    let args = case.args(log, threads);
     let command = || format!("{} {}", exe.display(), args.join(" "));
     let out = Command::new(exe)
         .args(&args)
@@ -312,13 +324,13 @@ pub fn bench(mut args: BenchArgs) -> Result<Outcome> {
                 );
                 // With a baseline, each of our runs follows the baseline's same run.
                 if let Some(b) = &args.baseline {
-                    base_unrec.push(run_once(b, case, None)?);
+                    base_unrec.push(run_once(b, case, None, 1)?);
                 }
-                unrec.push(run_once(&exe, case, None)?);
+                unrec.push(run_once(&exe, case, None, args.threads)?);
                 if let Some(b) = &args.baseline {
-                    base_rec.push(run_once(b, case, Some(&log))?);
+                    base_rec.push(run_once(b, case, Some(&log), 1)?);
                 }
-                rec.push(run_once(&exe, case, Some(&log))?);
+                rec.push(run_once(&exe, case, Some(&log), args.threads)?);
             }
             let m = |v: &[RunReport], f: fn(&RunReport) -> f64| median(v.iter().map(f).collect());
             let baseline = args.baseline.as_ref().map(|_| Baseline {
@@ -357,7 +369,7 @@ pub fn bench(mut args: BenchArgs) -> Result<Outcome> {
                 baseline,
             });
             let mut entry = serde_json::json!({
-                "n": case.n, "eta": case.eta, "cpp": case.cpp,
+                "n": case.n, "eta": case.eta, "cpp": case.cpp, "threads": args.threads,
                 "unrecorded": unrec, "recorded": rec,
             });
             if args.baseline.is_some() {
@@ -378,13 +390,14 @@ pub fn bench(mut args: BenchArgs) -> Result<Outcome> {
     );
     crate::outln!();
     crate::outln!(
-        "| case | M coll/s unrecorded | M coll/s recorded | recording cost | M events/s unrec / rec | bytes/collision | peak RSS B/disk unrec / rec |"
+        "| case | threads | M coll/s unrecorded | M coll/s recorded | recording cost | M events/s unrec / rec | bytes/collision | peak RSS B/disk unrec / rec |"
     );
-    crate::outln!("|---|---|---|---|---|---|---|");
+    crate::outln!("|---|---|---|---|---|---|---|---|");
     for r in &rows {
         crate::outln!(
-            "| {} | {:.3} | {:.3} | {:+.1} % | {:.2} / {:.2} | {:.2} | {:.0} / {:.0} |",
+            "| {} | {} | {:.3} | {:.3} | {:+.1} % | {:.2} / {:.2} | {:.2} | {:.0} / {:.0} |",
             r.label,
+            args.threads,
             r.unrec_cps / 1e6,
             r.rec_cps / 1e6,
             100.0 * r.cost,
@@ -398,7 +411,7 @@ pub fn bench(mut args: BenchArgs) -> Result<Outcome> {
     if let Some(b) = &args.baseline {
         crate::outln!();
         crate::outln!(
-            "Against the baseline {} (its runs alternating with these; speed-up = median over pairs of its run time / ours):",
+            "Against the baseline {} on one thread (its runs alternating with these; speed-up = median over pairs of its run time / ours):",
             b.display()
         );
         crate::outln!();
@@ -428,11 +441,13 @@ pub fn bench(mut args: BenchArgs) -> Result<Outcome> {
     for case in &cases {
         crate::outln!(
             "  granlog {}",
-            case.args(None).join(" ").replace("run --json -q", "run -q")
+            case.args(None, args.threads)
+                .join(" ")
+                .replace("run --json -q", "run -q")
         );
         crate::outln!(
             "  granlog {}",
-            case.args(Some(std::path::Path::new("bench.mcap")))
+            case.args(Some(std::path::Path::new("bench.mcap")), args.threads)
                 .join(" ")
                 .replace("run --json -q", "run -q")
         );

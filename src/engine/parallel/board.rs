@@ -31,6 +31,18 @@ impl Key {
         self.t < other.t || (self.t == other.t && self.slot < other.slot)
     }
 
+    /// How `self` compares with `other` in the order of events.
+    #[inline]
+    pub fn order(self, other: Key) -> std::cmp::Ordering {
+        if self.before(other) {
+            std::cmp::Ordering::Less
+        } else if other.before(self) {
+            std::cmp::Ordering::Greater
+        } else {
+            std::cmp::Ordering::Equal
+        }
+    }
+
     /// The later of the two.
     #[inline]
     pub fn max_key(self, other: Key) -> Key {

@@ -22,7 +22,7 @@ const BATCH: usize = 256;
 
 /// Undo entries past which a lane waits for the coordinator to catch up (it has not
 /// taken the lane's records, so they cannot be let go).
-const MAX_UNDO: usize = 1 << 18;
+const MAX_UNDO: usize = 1 << 16;
 
 /// A disk as it was before an event changed it.
 #[derive(Debug, Clone, Copy)]
@@ -225,15 +225,8 @@ impl Core {
             .filter(|(_, u)| matches!(u, Undo::Event { key: k, .. } if key.before(*k)))
             .map(|(n, u)| (u.key(), n))
             .collect();
-        later.sort_by(|a, b| {
-            if a.0.before(b.0) {
-                std::cmp::Ordering::Greater
-            } else if b.0.before(a.0) {
-                std::cmp::Ordering::Less
-            } else {
-                b.1.cmp(&a.1)
-            }
-        });
+        // Latest first.
+        later.sort_by(|a, b| b.0.order(a.0).then(b.1.cmp(&a.1)));
         for &(_, n) in &later {
             let step = UndoStep(self.undo[n]);
             self.apply_undo(&step, board);

@@ -81,14 +81,8 @@ impl PartialOrd for Pending {
 }
 impl Ord for Pending {
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        let (a, b) = (self.0 .0, other.0 .0);
-        if a.before(b) {
-            std::cmp::Ordering::Greater
-        } else if b.before(a) {
-            std::cmp::Ordering::Less
-        } else {
-            std::cmp::Ordering::Equal
-        }
+        // Reversed: the earliest key is the top of the (max-)heap.
+        other.0 .0.order(self.0 .0)
     }
 }
 
@@ -265,15 +259,8 @@ impl ParallelEngine {
                     steps.push((key, seq, s, step));
                 }
             }
-            steps.sort_by(|a, b| {
-                if a.0.before(b.0) {
-                    std::cmp::Ordering::Greater
-                } else if b.0.before(a.0) {
-                    std::cmp::Ordering::Less
-                } else {
-                    b.1.cmp(&a.1)
-                }
-            });
+            // Latest first (in each lane's own order where keys tie).
+            steps.sort_by(|a, b| b.0.order(a.0).then(b.1.cmp(&a.1)));
             for (_, _, s, step) in &steps {
                 cores[*s].apply_undo(step, &self.board);
             }
