@@ -3,8 +3,11 @@
 //! Owns the state and its machinery: the disk records ([`disk`]), the event queue
 //! ([`queue`]), the cell grid ([`cells`]) and its crowded cells ([`spill`]), the
 //! branch-free selections of the hot path ([`select`], [`earliest`]), the memory layout
-//! ([`memory`]), and the view it gives observers of itself ([`view`]). Uses the layers
-//! below it: the physics (prediction and the collision rule), the config, the base.
+//! ([`memory`]), the view it gives observers of itself ([`view`]), and the parallel
+//! engine ([`parallel`]), which runs these same events on several threads, with the
+//! arrays they share ([`shared`]). The run driver sees either through [`Stepper`]. Uses
+//! the layers below it: the physics (prediction and the collision rule), the config, the
+//! base.
 //!
 //! Each disk is one 64-byte record, one cache line: its reference state (position at its
 //! own last collision time, wrapped into the box; velocity; that time; its collision
