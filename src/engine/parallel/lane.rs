@@ -68,6 +68,9 @@ pub struct Core {
     /// The lane's engine: its own queue and counters, the shared arrays.
     pub(super) eng: Engine,
     undo: VecDeque<Undo>,
+    /// Edge events the lane waits to run, taken out of its queue meanwhile, so that it
+    /// can run the inner events that come after them far from their disks.
+    held: Vec<Key>,
     /// The latest key run (since the last settle or partition): an event before it is
     /// *late* (set up by mail after the lane ran past its time).
     done: Key,
@@ -98,6 +101,8 @@ pub struct LaneStats {
     pub full: u64,
     /// Naps at the horizon or with nothing to run.
     pub idle: u64,
+    /// Inner events run while an earlier edge event of the lane waited.
+    pub past_held: u64,
 }
 
 /// One lane.
@@ -114,6 +119,7 @@ impl Lane {
             core: Mutex::new(Core {
                 eng,
                 undo: VecDeque::new(),
+                held: Vec::new(),
                 done: Key {
                     t: f64::NEG_INFINITY,
                     slot: 0,
@@ -141,6 +147,11 @@ impl Core {
 
     /// The key of the lane's next event.
     pub(super) fn next_key(&self) -> Key {
+        self.held.iter().fold(self.queued_key(), |a, &b| a.min(b))
+    }
+
+    /// The key of the earliest event in the lane's queue (the held ones aside).
+    fn queued_key(&self) -> Key {
         let (slot, t) = self.eng.queue.peek();
         if t == f64::INFINITY {
             Key::NEVER
@@ -150,6 +161,57 @@ impl Core {
                 slot: slot as u32,
             }
         }
+    }
+
+    /// Takes the edge event `key` out of the queue while it waits.
+    fn hold(&mut self, key: Key) {
+        if !self.held.contains(&key) {
+            self.eng.queue.set(key.slot as usize, f64::INFINITY);
+            self.held.push(key);
+        }
+    }
+
+    /// Puts the held event of disk `slot` back in the queue, if there is one; returns its
+    /// time.
+    fn unhold(&mut self, slot: u32) -> Option<f64> {
+        let k = self.held.iter().position(|h| h.slot == slot)?;
+        let key = self.held.swap_remove(k);
+        self.eng.queue.set(slot as usize, key.t);
+        Some(key.t)
+    }
+
+    /// Puts every held event back in the queue (before a rollback or a new partition).
+    pub(super) fn release_held(&mut self) {
+        for key in std::mem::take(&mut self.held) {
+            self.eng.queue.set(key.slot as usize, key.t);
+        }
+    }
+
+    /// The lane's next queued event, if it is an inner event before `horizon` whose disk
+    /// is filed more than 2·REACH cells (along some axis) from every held event's: it
+    /// touches nothing they touch, so it may run before them (what they set up later is
+    /// checked as late events).
+    fn runnable_past_held(&self, horizon: Key) -> Option<Key> {
+        let key = self.queued_key();
+        if key == Key::NEVER || !key.before(horizon) || self.undo.len() >= MAX_UNDO {
+            return None;
+        }
+        let c = &self.eng.cells;
+        let (x, y) = c.coords(key.slot);
+        if self.part().strips.is_edge(c.wrap(x)) {
+            return None;
+        }
+        let apart = |a: i32, b: i32| {
+            let d = c.wrap(a - b);
+            d.min(c.nc - d)
+        };
+        self.held
+            .iter()
+            .all(|h| {
+                let (hx, hy) = c.coords(h.slot);
+                apart(hx, x) > 2 * REACH || apart(hy, y) > 2 * REACH
+            })
+            .then_some(key)
     }
 
     /// Applies the lane's mail to its queue, first lowering its published clock and the
@@ -165,7 +227,10 @@ impl Core {
             std::mem::take(&mut post.mail)
         };
         for m in mail {
-            let old = self.eng.queue.time(m.id as usize);
+            // A held event's disk has its entry in the held list.
+            let old = self
+                .unhold(m.id)
+                .unwrap_or_else(|| self.eng.queue.time(m.id as usize));
             self.eng.queue.set(m.id as usize, m.t);
             self.undo.push_back(Undo::Mail {
                 key: m.by,
@@ -218,6 +283,9 @@ impl Core {
             return;
         }
         self.stats.late_undone += 1;
+        // The held events go back in the queue first: an undone step may set their
+        // disks' entries.
+        self.release_held();
         let mut later: Vec<(Key, usize)> = self
             .undo
             .iter()
@@ -436,6 +504,24 @@ pub fn run(board: Arc<Board>, lane: Arc<Lane>, me: usize) {
             core.part().strips.is_edge(c.wrap(c.coords(key.slot).0))
         };
         let waiting = blocked || (edge && !core.safe(&board, key));
+        if waiting && !blocked {
+            // Run what comes after the waiting edge event, far from it.
+            core.hold(key);
+            if let Some(next) = core.runnable_past_held(board.horizon.load()) {
+                if next.before(core.done) {
+                    core.undo_what_a_late_event_meets(next, &board);
+                }
+                core.run_event(next);
+                core.done = core.done.max_key(next);
+                core.stats.inner += 1;
+                core.stats.past_held += 1;
+                core.since_trim += 1;
+                if core.records.len() >= BATCH {
+                    core.flush(&board, lb);
+                }
+                continue;
+            }
+        }
         if waiting {
             if spins == 0 {
                 wait_began = std::time::Instant::now();
@@ -480,6 +566,7 @@ pub fn run(board: Arc<Board>, lane: Arc<Lane>, me: usize) {
             // Mail that arrived while the lane waited may hold an earlier event.
             continue;
         }
+        core.unhold(key.slot);
         if key.before(core.done) {
             core.undo_what_a_late_event_meets(key, &board);
         }

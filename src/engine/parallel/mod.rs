@@ -252,6 +252,9 @@ impl ParallelEngine {
     /// after `to`.
     fn refresh_after_pause(&mut self, to: Option<Key>) {
         let mut cores: Vec<MutexGuard<'_, Core>> = self.lanes.iter().map(|l| l.core()).collect();
+        for core in cores.iter_mut() {
+            core.release_held();
+        }
         if let Some(to) = to {
             let mut steps = Vec::new();
             for (s, core) in cores.iter().enumerate() {
