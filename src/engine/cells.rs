@@ -213,11 +213,14 @@ impl CellGrid {
     pub fn within(&self, i: u32, j: u32, reach: u32) -> bool {
         let (ix, iy) = self.coords(i);
         let (jx, jy) = self.coords(j);
-        let apart = |a: i32, b: i32| {
-            let d = self.wrap(a - b);
-            d.min(self.nc - d)
-        };
-        apart(ix, jx) <= reach && apart(iy, jy) <= reach
+        self.apart(ix, jx) <= reach && self.apart(iy, jy) <= reach
+    }
+
+    /// How many cells apart two cell coordinates along one axis are, periodically.
+    #[inline]
+    pub fn apart(&self, a: i32, b: i32) -> u32 {
+        let d = self.wrap(a - b);
+        d.min(self.nc - d)
     }
 
     /// Asks the CPU to bring in the record of cell `index` (a hint).

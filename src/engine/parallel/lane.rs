@@ -201,15 +201,11 @@ impl Core {
         if self.part().strips.is_edge(c.wrap(x)) {
             return None;
         }
-        let apart = |a: i32, b: i32| {
-            let d = c.wrap(a - b);
-            d.min(c.nc - d)
-        };
         self.held
             .iter()
             .all(|h| {
                 let (hx, hy) = c.coords(h.slot);
-                apart(hx, x) > 2 * REACH || apart(hy, y) > 2 * REACH
+                c.apart(hx, x) > 2 * REACH || c.apart(hy, y) > 2 * REACH
             })
             .then_some(key)
     }
@@ -269,13 +265,9 @@ impl Core {
     fn undo_what_a_late_event_meets(&mut self, key: Key, board: &Board) {
         let c = &self.eng.cells;
         let (x, y) = c.coords(key.slot);
-        let apart = |a: i32, b: i32| {
-            let d = c.wrap(a - b);
-            d.min(c.nc - d)
-        };
         let meets = self.undo.iter().any(|u| match u {
             Undo::Event { key: k, saved, .. } if key.before(*k) => saved[0].is_some_and(|s| {
-                apart(s.coords.0, x) <= 2 * REACH && apart(s.coords.1, y) <= 2 * REACH
+                c.apart(s.coords.0, x) <= 2 * REACH && c.apart(s.coords.1, y) <= 2 * REACH
             }),
             _ => false,
         });
