@@ -10,24 +10,32 @@ use granlog::engine::parallel::ParallelEngine;
 use granlog::engine::{Engine, Event, Stepper};
 use granlog::physics::restitution::Law;
 use granlog::run::init::initial_state;
+use granlog::run::observer::StopReason;
 use granlog::run::{Control, Simulation};
 use granlog::Config;
 
-/// Records `config` on `threads` threads into `path`.
-fn record(path: &Path, config: &Config, threads: usize, control: &Control) {
+/// Records `config` on `threads` threads into `path`; returns why the run stopped.
+fn record(path: &Path, config: &Config, threads: usize, control: &Control) -> StopReason {
     let mut recorder = granlog::log::Recorder::create(path, true).unwrap();
     Simulation::new(config)
         .unwrap()
         .with_threads(threads)
         .run(&mut recorder, control)
-        .unwrap();
+        .unwrap()
+        .stop_reason
 }
 
 /// Records `config` on 1 thread and on each of `threads`, and asserts the logs are the
-/// same bytes; `what` names the case.
-fn same_bytes(dir: &Path, what: &str, config: &Config, threads: &[usize], control: &Control) {
+/// same bytes; `what` names the case. Returns why the serial run stopped.
+fn same_bytes(
+    dir: &Path,
+    what: &str,
+    config: &Config,
+    threads: &[usize],
+    control: &Control,
+) -> StopReason {
     let serial = dir.join(format!("{what}-1.mcap"));
-    record(&serial, config, 1, control);
+    let reason = record(&serial, config, 1, control);
     let bytes = std::fs::read(&serial).unwrap();
     for &p in threads {
         let path = dir.join(format!("{what}-{p}.mcap"));
@@ -39,6 +47,7 @@ fn same_bytes(dir: &Path, what: &str, config: &Config, threads: &[usize], contro
             path.display()
         );
     }
+    reason
 }
 
 /// A gas wide enough for eight strips (296 columns at η = 0.1), recorded densely: a
@@ -108,13 +117,16 @@ fn stops_samples_and_snapshots_fall_where_they_do_serially() {
     // collision, on the running energy).
     let mut by_time = wide(Law::PAPER, 50.0);
     by_time.stop.until_time = Some(0.3217);
-    same_bytes(&dir, "time", &by_time, &[2], &Control::default());
+    let reason = same_bytes(&dir, "time", &by_time, &[2], &Control::default());
+    assert_eq!(reason, StopReason::Time);
     let mut by_count = wide(Law::PAPER, 0.77777);
     by_count.record.snapshot_every_cpp = Some(0.1234);
-    same_bytes(&dir, "count", &by_count, &[2], &Control::default());
+    let reason = same_bytes(&dir, "count", &by_count, &[2], &Control::default());
+    assert_eq!(reason, StopReason::CollisionsPerParticle);
     let mut floor = wide(Law::Constant { eps: 0.3, tc: None }, 50.0);
     floor.stop.t_floor = Some(0.9);
-    same_bytes(&dir, "floor", &floor, &[2], &Control::default());
+    let reason = same_bytes(&dir, "floor", &floor, &[2], &Control::default());
+    assert_eq!(reason, StopReason::TemperatureFloor);
 }
 
 #[test]
@@ -157,13 +169,14 @@ fn checks_pass_on_two_threads_and_change_nothing() {
         ..Control::default()
     };
     same_bytes(&dir, "checked", &wide(Law::PAPER, 0.5), &[2], &control);
-    let plain = dir.join("plain.mcap");
-    record(&plain, &wide(Law::PAPER, 0.5), 1, &Control::default());
-    let summary = granlog::log::read_log(&dir.join("checked-2.mcap"), |_| {
-        Ok(granlog::log::Flow::Continue)
-    })
-    .unwrap();
-    assert!(summary.complete(), "{summary:?}");
+    // The checks passed on two threads (a failed one would end the run so).
+    let reason = record(
+        &dir.join("again-2.mcap"),
+        &wide(Law::PAPER, 0.5),
+        2,
+        &control,
+    );
+    assert_eq!(reason, StopReason::CollisionsPerParticle);
 }
 
 /// The next collision of the parallel engine, after it has settled, is the one brute
