@@ -442,6 +442,18 @@ fn messages_say_what_is_wrong() {
     assert!(table.lines().next() == Some("id,x,y,vx,vy"), "{table}");
     assert_eq!(table.lines().count(), 301);
     assert!(!dir.join("-").exists());
+    // run --out - is refused at once, and writes no file named "-".
+    let o = granlog(
+        &["run", "--n", "100", "--until-cpp", "1", "--out", "-"],
+        &dir,
+    );
+    assert_refused(&o, "run --out -");
+    assert!(
+        stderr(&o).contains("not to standard output"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!dir.join("-").exists());
     // clap's tip is kept in the one line.
     let o = granlog(&["run", "--nn", "3"], &dir);
     assert_refused(&o, "--nn");

@@ -333,6 +333,13 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
         crate::outln!("{}", config.to_json_pretty());
         return Ok(Outcome::Ok);
     }
+    if !args.no_record && args.out.as_os_str() == "-" {
+        return Err(Error::argument(
+            "out",
+            "the log is written to a file, not to standard output: give --out FILE (or \
+             --no-record)",
+        ));
+    }
     if let (Some(input), false) = (args.from.as_ref().or(args.resume.as_ref()), args.no_record) {
         // Neither the log nor its partial file may be the one being read.
         refuse_same_file(input, &args.out, "the output log")?;
