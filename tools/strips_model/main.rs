@@ -302,21 +302,63 @@ fn simulate(p: usize, f: f64, cost_cv: f64, wake: f64, events: u64, seed: u64) -
     }
 }
 
+/// Why the arguments make no model, if they do not.
+fn refusal(a: &Args) -> Option<String> {
+    if a.p.iter().any(|&p| p < 2) {
+        return Some(
+            "--p: every strip count must be at least 2 (one strip is the serial engine)".into(),
+        );
+    }
+    if a.n.iter().any(|&n| !(n.is_finite() && n >= 1.0)) {
+        return Some("--n: every N must be a number of disks, at least 1".into());
+    }
+    for (name, v) in [
+        ("--columns-per-sqrt-n", a.columns_per_sqrt_n),
+        ("--lane-cost", a.lane_cost),
+        ("--coordinator", a.coordinator),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Some(format!("{name}: must be a positive number, not {v}"));
+        }
+    }
+    for (name, v) in [("--cost-cv", a.cost_cv), ("--wake", a.wake)] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Some(format!("{name}: must be a number ≥ 0, not {v}"));
+        }
+    }
+    if a.events == 0 || a.edge == 0 {
+        return Some("--events and --edge must be at least 1".into());
+    }
+    None
+}
+
+/// Writes a line of the table; a closed standard output ends the program quietly.
+fn say(line: impl std::fmt::Display) {
+    use std::io::Write;
+    if writeln!(std::io::stdout(), "{line}").is_err() {
+        std::process::exit(0);
+    }
+}
+
 fn main() {
     let a = Args::parse();
-    println!(
+    if let Some(why) = refusal(&a) {
+        eprintln!("granlog-strips-model: {why}");
+        std::process::exit(2);
+    }
+    say(format!(
         "cost cv {}, wake {} events, lane cost {}×, coordinator {} serial events per event, {} events per lane",
         a.cost_cv, a.wake, a.lane_cost, a.coordinator, a.events
-    );
-    println!();
-    println!("| N | columns | P | strip columns | edge share f | lane utilization | edge events that wait | mean wait (events) | speed-up, lanes | speed-up with the coordinator |");
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    ));
+    say("");
+    say("| N | columns | P | strip columns | edge share f | lane utilization | edge events that wait | mean wait (events) | speed-up, lanes | speed-up with the coordinator |");
+    say("|---|---|---|---|---|---|---|---|---|---|");
     for &n in &a.n {
         let c = (a.columns_per_sqrt_n * n.sqrt()).floor() as u32;
         for &p in &a.p {
             let width = c / p as u32;
             if width < a.min_strip {
-                println!("| {n:.0e} | {c} | {p} | {width} | | strips too narrow (fewer than {}) | | | | |", a.min_strip);
+                say(format!("| {n:.0e} | {c} | {p} | {width} | | strips too narrow (fewer than {}) | | | | |", a.min_strip));
                 continue;
             }
             let f = (2 * a.edge) as f64 / width as f64;
@@ -325,13 +367,13 @@ fn main() {
             // The coordinator on a core of its own handles at most 1/coordinator events
             // per serial event time.
             let total = lanes.min(1.0 / a.coordinator);
-            println!(
+            say(format!(
                 "| {n:.0e} | {c} | {p} | {width} | {:.2} % | {:.3} | {:.1} % | {:.1} | ×{lanes:.1} | ×{total:.1} |",
                 100.0 * f,
                 o.utilization,
                 100.0 * o.waited,
                 o.mean_wait
-            );
+            ));
         }
     }
 }
@@ -339,6 +381,26 @@ fn main() {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn arguments_that_make_no_model_are_refused() {
+        let args = |extra: &[&str]| {
+            let mut v = vec!["granlog-strips-model"];
+            v.extend_from_slice(extra);
+            Args::try_parse_from(v).expect("arguments clap accepts")
+        };
+        assert_eq!(refusal(&args(&[])), None);
+        for bad in [
+            &["--p", "1"][..],
+            &["--p", "0,8"],
+            &["--n", "0"],
+            &["--wake=-1"],
+            &["--coordinator", "0"],
+            &["--events", "0"],
+        ] {
+            assert!(refusal(&args(bad)).is_some(), "{bad:?}");
+        }
+    }
 
     #[test]
     fn without_edge_events_no_lane_waits() {
