@@ -14,7 +14,7 @@ use std::time::Duration;
 use crate::engine::disk::Disk;
 use crate::engine::parallel::board::{Board, Key, LaneBoard, Record, Skip};
 use crate::engine::parallel::part::Part;
-use crate::engine::parallel::strips::REACH;
+use crate::engine::parallel::strips::{EDGE, REACH};
 use crate::engine::{Counters, Engine, PARTNER_REACH};
 
 /// Records a lane keeps before handing them to the coordinator.
@@ -44,6 +44,9 @@ enum Undo {
     /// An event this lane ran.
     Event {
         key: Key,
+        /// The latest key of this and every earlier event in the log: a backward search
+        /// for the events after some key stops at the first entry whose `upto` is not.
+        upto: Key,
         saved: [Option<Saved>; 2],
         /// What the event added to the lane's counters and scan counts.
         counters: Counters,
@@ -61,6 +64,9 @@ impl Undo {
         }
     }
 }
+
+/// Edge events a lane holds out of its queue at most.
+const MAX_HELD: usize = 32;
 
 /// A lane's state, held by its thread while it runs.
 #[derive(Debug)]
@@ -180,7 +186,9 @@ impl Core {
         Some(key.t)
     }
 
-    /// Puts every held event back in the queue (before a rollback or a new partition).
+    /// Puts every held event back in the queue: before any event that is not run past
+    /// them (it may set a held disk's entry, which its held key would then overwrite when
+    /// put back), a rollback or a new partition.
     pub(super) fn release_held(&mut self) {
         for key in std::mem::take(&mut self.held) {
             self.eng.queue.set(key.slot as usize, key.t);
@@ -190,24 +198,33 @@ impl Core {
     /// The lane's next queued event, if it is an inner event before `horizon` whose disk
     /// is filed more than 2·REACH cells (along some axis) from every held event's: it
     /// touches nothing they touch, so it may run before them (what they set up later is
-    /// checked as late events).
-    fn runnable_past_held(&self, horizon: Key) -> Option<Key> {
-        let key = self.queued_key();
-        if key == Key::NEVER || !key.before(horizon) || self.undo.len() >= MAX_UNDO {
-            return None;
+    /// checked as late events). A queued edge event on the way is held too (it comes
+    /// after a held one, which waits, so it would wait as well).
+    fn runnable_past_held(&mut self, horizon: Key) -> Option<Key> {
+        loop {
+            let key = self.queued_key();
+            if key == Key::NEVER || !key.before(horizon) || self.undo.len() >= MAX_UNDO {
+                return None;
+            }
+            let c = &self.eng.cells;
+            let (x, y) = c.coords(key.slot);
+            let depth = self.part().strips.depth(c.wrap(x));
+            if depth < EDGE {
+                if self.held.len() >= MAX_HELD {
+                    return None;
+                }
+                self.hold(key);
+                continue;
+            }
+            // Held disks are in edge columns: a disk deeper than EDGE + 2·REACH is far
+            // from all of them.
+            let far = depth > EDGE + 2 * REACH
+                || self.held.iter().all(|h| {
+                    let (hx, hy) = c.coords(h.slot);
+                    c.apart(hx, x) > 2 * REACH || c.apart(hy, y) > 2 * REACH
+                });
+            return far.then_some(key);
         }
-        let c = &self.eng.cells;
-        let (x, y) = c.coords(key.slot);
-        if self.part().strips.is_edge(c.wrap(x)) {
-            return None;
-        }
-        self.held
-            .iter()
-            .all(|h| {
-                let (hx, hy) = c.coords(h.slot);
-                c.apart(hx, x) > 2 * REACH || c.apart(hy, y) > 2 * REACH
-            })
-            .then_some(key)
     }
 
     /// Applies the lane's mail to its queue, first lowering its published clock and the
@@ -263,13 +280,14 @@ impl Core {
     /// what it touches (both within [`REACH`] cells of their disks), and if so, undoes
     /// every event the lane ran after it, so that it runs in the serial order.
     fn undo_what_a_late_event_meets(&mut self, key: Key, board: &Board) {
+        let later = self.events_after(key);
         let c = &self.eng.cells;
         let (x, y) = c.coords(key.slot);
-        let meets = self.undo.iter().any(|u| match u {
-            Undo::Event { key: k, saved, .. } if key.before(*k) => saved[0].is_some_and(|s| {
+        let meets = later.iter().any(|&n| match &self.undo[n] {
+            Undo::Event { saved, .. } => saved[0].is_some_and(|s| {
                 c.apart(s.coords.0, x) <= 2 * REACH && c.apart(s.coords.1, y) <= 2 * REACH
             }),
-            _ => false,
+            Undo::Mail { .. } => false,
         });
         if !meets {
             return;
@@ -278,13 +296,8 @@ impl Core {
         // The held events go back in the queue first: an undone step may set their
         // disks' entries.
         self.release_held();
-        let mut later: Vec<(Key, usize)> = self
-            .undo
-            .iter()
-            .enumerate()
-            .filter(|(_, u)| matches!(u, Undo::Event { key: k, .. } if key.before(*k)))
-            .map(|(n, u)| (u.key(), n))
-            .collect();
+        let mut later: Vec<(Key, usize)> =
+            later.into_iter().map(|n| (self.undo[n].key(), n)).collect();
         // Latest first.
         later.sort_by(|a, b| b.0.order(a.0).then(b.1.cmp(&a.1)));
         for &(_, n) in &later {
@@ -299,6 +312,24 @@ impl Core {
         });
         self.records.retain(|r| !key.before(r.0));
         self.done = key;
+    }
+
+    /// The places in the undo log of the events run with a key after `key`, the last
+    /// first: a search from the end that stops at the first event before which every
+    /// event had a key not after `key`.
+    fn events_after(&self, key: Key) -> Vec<usize> {
+        let mut out = Vec::new();
+        for (n, u) in self.undo.iter().enumerate().rev() {
+            if let Undo::Event { key: k, upto, .. } = u {
+                if !key.before(*upto) {
+                    break;
+                }
+                if key.before(*k) {
+                    out.push(n);
+                }
+            }
+        }
+        out
     }
 
     /// Whether an edge event with key `key` may run: no neighbour can still run an
@@ -369,6 +400,7 @@ impl Core {
         let scanned = (found.0 - scanned.0, found.1 - scanned.1);
         self.undo.push_back(Undo::Event {
             key,
+            upto: self.done.max_key(key),
             saved,
             counters,
             scanned,
@@ -377,6 +409,7 @@ impl Core {
         if let Some(ev) = ev {
             self.records.push((key, ev));
         }
+        self.done = self.done.max_key(key);
     }
 
     /// Lets go of what undoes events the coordinator has handed on.
@@ -504,7 +537,6 @@ pub fn run(board: Arc<Board>, lane: Arc<Lane>, me: usize) {
                     core.undo_what_a_late_event_meets(next, &board);
                 }
                 core.run_event(next);
-                core.done = core.done.max_key(next);
                 core.stats.inner += 1;
                 core.stats.past_held += 1;
                 core.since_trim += 1;
@@ -558,12 +590,12 @@ pub fn run(board: Arc<Board>, lane: Arc<Lane>, me: usize) {
             // Mail that arrived while the lane waited may hold an earlier event.
             continue;
         }
-        core.unhold(key.slot);
+        // Every held event goes back in the queue: the event may set their disks' entries.
+        core.release_held();
         if key.before(core.done) {
             core.undo_what_a_late_event_meets(key, &board);
         }
         core.run_event(key);
-        core.done = core.done.max_key(key);
         if edge {
             core.stats.edge += 1;
         } else {
