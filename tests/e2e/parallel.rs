@@ -222,3 +222,33 @@ fn a_grid_too_narrow_for_two_strips_runs_serially() {
     let dir = temp_dir("parallel-narrow");
     same_bytes(&dir, "narrow", &config, &[2], &Control::default());
 }
+
+/// The lanes a `granlog run` used, from the counts it prints with GRANLOG_LANE_STATS.
+fn lanes_used(args: &[&str], dir: &Path) -> usize {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_granlog"))
+        .args(args)
+        .current_dir(dir)
+        .env("GRANLOG_LANE_STATS", "1")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stderr)
+        .lines()
+        .filter(|l| l.starts_with("lane "))
+        .count()
+}
+
+#[test]
+fn without_threads_a_million_disks_use_two_and_fewer_one() {
+    let dir = temp_dir("parallel-default");
+    fn run(n: &str) -> Vec<&str> {
+        vec!["run", "-q", "--n", n, "--until-cpp", "0.01", "--no-record"]
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let big = lanes_used(&run("1000000"), &dir);
+    assert_eq!(big, if cores >= 2 { 2 } else { 0 });
+    assert_eq!(lanes_used(&run("200000"), &dir), 0);
+    let mut told = run("1000000");
+    told.extend(["--threads", "1"]);
+    assert_eq!(lanes_used(&told, &dir), 0);
+}

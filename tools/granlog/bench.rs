@@ -41,7 +41,7 @@ pub struct BenchArgs {
     #[arg(long, value_name = "GRANLOG")]
     baseline: Option<PathBuf>,
     /// Run this binary's cases on P threads (`granlog run --threads P`); the baseline's
-    /// run as it runs by default (one thread). `--threads 2 --baseline <this binary>`
+    /// run on one. `--threads 2 --baseline <this binary>`
     /// measures two threads against one in interleaved pairs.
     #[arg(long, value_name = "P", default_value_t = 1,
           value_parser = clap::value_parser!(u16).range(1..=255))]
@@ -93,9 +93,9 @@ const CASES: [Case; 5] = [
 ];
 
 impl Case {
-    /// The arguments of one run of this case on `threads` threads (none given for 1, so
-    /// that a baseline that has no `--threads` runs it).
-    fn args(&self, log: Option<&std::path::Path>, threads: u16) -> Vec<String> {
+    /// The arguments of one run of this case on `threads` threads (`None`: no
+    /// `--threads`, for a baseline that has none and so runs on one).
+    fn args(&self, log: Option<&std::path::Path>, threads: Option<u16>) -> Vec<String> {
         let mut a: Vec<String> = [
             "run",
             "--json",
@@ -110,8 +110,8 @@ impl Case {
         .iter()
         .map(|s| s.to_string())
         .collect();
-        if threads > 1 {
-            a.extend(["--threads".into(), threads.to_string()]);
+        if let Some(p) = threads {
+            a.extend(["--threads".into(), p.to_string()]);
         }
         match log {
             None => a.push("--no-record".into()),
@@ -158,7 +158,7 @@ fn run_once(
     exe: &std::path::Path,
     case: &Case,
     log: Option<&std::path::Path>,
-    threads: u16,
+    threads: Option<u16>,
 ) -> Result<RunReport> {
     let args = case.args(log, threads);
     let command = || format!("{} {}", exe.display(), args.join(" "));
@@ -202,6 +202,14 @@ fn resolve_baseline(given: &std::path::Path) -> Result<PathBuf> {
             format!("{} is not a granlog binary", given.display()),
         ))
     }
+}
+
+/// Whether `exe run` takes `--threads` (binaries before the parallel engine do not).
+fn knows_threads(exe: &std::path::Path) -> bool {
+    Command::new(exe)
+        .args(["run", "--help"])
+        .output()
+        .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).contains("--threads"))
 }
 
 /// Median over pairs of runs of the baseline's run time over ours: the speed-up.
@@ -309,6 +317,12 @@ pub fn bench(mut args: BenchArgs) -> Result<Outcome> {
     let log = dir.join("bench.mcap");
     let result = (|| {
         let exe = crate::this_exe()?;
+        // The baseline runs on one thread: said so if it knows `--threads` (a binary
+        // that picks its thread count by size would not), left out if it does not.
+        let base_threads = match &args.baseline {
+            Some(b) if knows_threads(b) => Some(1),
+            _ => None,
+        };
         let mut rows = Vec::new();
         let mut raw = Vec::new();
         for case in &cases {
@@ -324,13 +338,13 @@ pub fn bench(mut args: BenchArgs) -> Result<Outcome> {
                 );
                 // With a baseline, each of our runs follows the baseline's same run.
                 if let Some(b) = &args.baseline {
-                    base_unrec.push(run_once(b, case, None, 1)?);
+                    base_unrec.push(run_once(b, case, None, base_threads)?);
                 }
-                unrec.push(run_once(&exe, case, None, args.threads)?);
+                unrec.push(run_once(&exe, case, None, Some(args.threads))?);
                 if let Some(b) = &args.baseline {
-                    base_rec.push(run_once(b, case, Some(&log), 1)?);
+                    base_rec.push(run_once(b, case, Some(&log), base_threads)?);
                 }
-                rec.push(run_once(&exe, case, Some(&log), args.threads)?);
+                rec.push(run_once(&exe, case, Some(&log), Some(args.threads))?);
             }
             let m = |v: &[RunReport], f: fn(&RunReport) -> f64| median(v.iter().map(f).collect());
             let baseline = args.baseline.as_ref().map(|_| Baseline {
@@ -441,13 +455,13 @@ pub fn bench(mut args: BenchArgs) -> Result<Outcome> {
     for case in &cases {
         crate::outln!(
             "  granlog {}",
-            case.args(None, args.threads)
+            case.args(None, Some(args.threads))
                 .join(" ")
                 .replace("run --json -q", "run -q")
         );
         crate::outln!(
             "  granlog {}",
-            case.args(Some(std::path::Path::new("bench.mcap")), args.threads)
+            case.args(Some(std::path::Path::new("bench.mcap")), Some(args.threads))
                 .join(" ")
                 .replace("run --json -q", "run -q")
         );

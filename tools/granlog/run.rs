@@ -123,9 +123,11 @@ pub struct RunArgs {
     /// Run the events on P threads: the box is cut into P strips, one thread each. The
     /// log is byte for byte the one a single thread records. Where the grid is too
     /// narrow for P strips of 36 cells, fewer (a single thread below N ≈ 4·10⁴ at η = 0.1).
-    #[arg(long, value_name = "P", default_value_t = 1,
+    /// Default: two threads from N = 10⁶ on a machine with two cores or more (measured
+    /// there: 1.15–1.25 times one thread's speed), one below.
+    #[arg(long, value_name = "P",
           value_parser = clap::value_parser!(u16).range(1..=255))]
-    threads: u16,
+    threads: Option<u16>,
 }
 
 /// A grid spacing given on the command line: a number, or `none` for no such grid.
@@ -406,7 +408,14 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
             Simulation::resume(&config, from, snap.disks(), dissipated)?
         }
     };
-    let sim = sim.with_threads(args.threads as usize);
+    let threads = args.threads.map_or_else(
+        || {
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            granlog::engine::parallel::default_threads(config.n, cores)
+        },
+        usize::from,
+    );
+    let sim = sim.with_threads(threads);
     let first = sim.engine().counters().collisions;
     setup.finish();
     let setup_seconds = started.elapsed().as_secs_f64();

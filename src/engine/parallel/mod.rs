@@ -64,6 +64,20 @@ use crate::engine::view::{Derived, StateView};
 use crate::engine::{Counters, Engine, Event, Scheduled, Stepper};
 use crate::physics::geometry::Vec2;
 
+/// Fewest disks from which two threads run faster than one (measured on two cores: ×0.70
+/// at N = 10⁵, ×1.20 at 10⁶ and ×1.15 at 3·10⁶ unrecorded; docs/performance.md).
+pub const TWO_THREADS_FROM: u64 = 1_000_000;
+
+/// The threads a run of `n` disks uses unless told: two from [`TWO_THREADS_FROM`] disks
+/// on two cores or more, else one. (More than two are not measured yet.)
+pub fn default_threads(n: u64, cores: usize) -> usize {
+    if n >= TWO_THREADS_FROM && cores >= 2 {
+        2
+    } else {
+        1
+    }
+}
+
 /// A record waiting to be handed on, ordered so that the earliest key is the heap's top.
 #[derive(Debug)]
 struct Pending(Record);
@@ -544,5 +558,19 @@ impl Drop for ParallelEngine {
         for t in self.threads.drain(..) {
             let _ = t.join();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn two_threads_by_default_only_where_they_were_measured_to_pay() {
+        assert_eq!(default_threads(100_000, 2), 1);
+        assert_eq!(default_threads(999_999, 8), 1);
+        assert_eq!(default_threads(1_000_000, 2), 2);
+        assert_eq!(default_threads(10_000_000, 64), 2);
+        assert_eq!(default_threads(10_000_000, 1), 1);
     }
 }
