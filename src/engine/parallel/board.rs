@@ -136,8 +136,6 @@ pub type Record = (Key, CollisionEvent);
 pub struct PostBox {
     /// Mail not yet applied to the lane's queue.
     pub mail: Vec<Mail>,
-    /// The earliest event key the mail sets (never: none).
-    pub mail_min: Key,
     /// Collision records handed to the coordinator.
     pub records: Vec<Record>,
     /// Every record of this lane with a key before this one is in `records` (or was taken).
@@ -151,6 +149,9 @@ pub struct LaneBoard {
     pub clock: KeyCell,
     /// Mail in, records out.
     pub post: Mutex<PostBox>,
+    /// The earliest event key the unapplied mail sets (never: none). Written only with
+    /// the post box held, read without it ([`LaneBoard::horizon`]).
+    pub mail_min: KeyCell,
     /// Set when mail is waiting.
     pub has_mail: AtomicBool,
     /// Set while the lane sleeps on `wake`.
@@ -168,10 +169,10 @@ impl LaneBoard {
             clock: KeyCell::new(clock),
             post: Mutex::new(PostBox {
                 mail: Vec::new(),
-                mail_min: Key::NEVER,
                 records: Vec::new(),
                 flushed: clock,
             }),
+            mail_min: KeyCell::new(Key::NEVER),
             has_mail: AtomicBool::new(false),
             sleeping: AtomicBool::new(false),
             waits_for: KeyCell::new(Key::NEVER),
@@ -188,10 +189,13 @@ impl LaneBoard {
     pub fn send(&self, mail: Mail) {
         let mut post = self.post();
         if mail.t != f64::INFINITY {
-            post.mail_min = post.mail_min.min(Key {
+            let m = Key {
                 t: mail.t,
                 slot: mail.id,
-            });
+            };
+            if m.before(self.mail_min.load()) {
+                self.mail_min.store(m);
+            }
         }
         post.mail.push(mail);
         self.has_mail.store(true, Ordering::Release);
@@ -200,8 +204,10 @@ impl LaneBoard {
     /// The lane's clock with its unapplied mail: no event of the lane still to run comes
     /// before it.
     pub fn horizon(&self) -> Key {
-        let post = self.post();
-        self.clock.load().min(post.mail_min)
+        // The mail's bound first: the lane lowers its clock before it clears the bound
+        // (`lane::Core::apply_mail`), so a cleared bound comes with the lowered clock.
+        let mail = self.mail_min.load();
+        self.clock.load().min(mail)
     }
 }
 

@@ -11,28 +11,58 @@ use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
-use crate::engine::disk::Disk;
+use crate::engine::disk::{Disk, Prediction};
 use crate::engine::parallel::board::{Board, Key, LaneBoard, Record, Skip};
 use crate::engine::parallel::part::Part;
 use crate::engine::parallel::strips::{EDGE, REACH};
 use crate::engine::{Counters, Engine, PARTNER_REACH};
+use crate::physics::collision::DiskState;
 
-/// Records a lane keeps before handing them to the coordinator.
-const BATCH: usize = 256;
+/// Records a lane makes between two hand-overs to the coordinator (it also hands over
+/// whenever it begins to wait).
+const BATCH: u32 = 256;
 
 /// Undo entries past which a lane waits for the coordinator to catch up (it has not
 /// taken the lane's records, so they cannot be let go).
 const MAX_UNDO: usize = 1 << 16;
 
-/// A disk as it was before an event changed it.
+/// A disk as it was before an event changed it. (Its record is kept as its two parts:
+/// the whole [`Disk`] is aligned to a cache line, which would make every undo entry
+/// twice the size.)
 #[derive(Debug, Clone, Copy)]
 struct Saved {
-    id: u32,
-    disk: Disk,
-    coords: (i32, i32),
-    step: u8,
+    state: DiskState,
+    next: Prediction,
     /// Its entry in this lane's queue.
     slot: f64,
+    coords: (i32, i32),
+    id: u32,
+    step: u8,
+}
+
+/// What one event added to a lane's counters and scan counts (each a few at most).
+#[derive(Debug, Clone, Copy)]
+struct Added {
+    collisions: u32,
+    events: u32,
+    crossings: u32,
+    invalidated: u32,
+    scanned: (u32, u32),
+}
+
+impl Added {
+    /// `now` less `before`.
+    fn between(before: (Counters, (u64, u64)), now: (Counters, (u64, u64))) -> Self {
+        let d = |a: u64, b: u64| u32::try_from(b - a).expect("an event adds a few counts");
+        let ((c0, s0), (c1, s1)) = (before, now);
+        Added {
+            collisions: d(c0.collisions, c1.collisions),
+            events: d(c0.events, c1.events),
+            crossings: d(c0.crossings, c1.crossings),
+            invalidated: d(c0.invalidated, c1.invalidated),
+            scanned: (d(s0.0, s1.0), d(s0.1, s1.1)),
+        }
+    }
 }
 
 /// What undoes one step of a lane.
@@ -49,8 +79,7 @@ enum Undo {
         upto: Key,
         saved: [Option<Saved>; 2],
         /// What the event added to the lane's counters and scan counts.
-        counters: Counters,
-        scanned: (u64, u64),
+        added: Added,
         skip: Option<Skip>,
     },
     /// Mail this lane applied: disk `id`'s entry before it.
@@ -80,8 +109,10 @@ pub struct Core {
     /// The latest key run (since the last settle or partition): an event before it is
     /// *late* (set up by mail after the lane ran past its time).
     done: Key,
-    /// Records not yet handed to the coordinator.
-    records: Vec<Record>,
+    /// Records not yet handed to the coordinator, in key order.
+    records: VecDeque<Record>,
+    /// Records made since the last hand-over.
+    since_flush: u32,
     /// Events run since the undo log was last trimmed.
     since_trim: u32,
     /// What the lane did, for the measurements of docs/performance.md.
@@ -130,7 +161,8 @@ impl Lane {
                     t: f64::NEG_INFINITY,
                     slot: 0,
                 },
-                records: Vec::new(),
+                records: VecDeque::new(),
+                since_flush: 0,
                 since_trim: 0,
                 stats: LaneStats::default(),
             }),
@@ -232,10 +264,10 @@ impl Core {
     fn apply_mail(&mut self, lb: &LaneBoard) {
         let mail = {
             let mut post = lb.post();
-            let m = post.mail_min;
-            post.mail_min = Key::NEVER;
+            let m = lb.mail_min.load();
             lb.has_mail.store(false, Ordering::Release);
             lb.clock.store(lb.clock.load().min(m));
+            lb.mail_min.store(Key::NEVER);
             post.flushed = post.flushed.min(m);
             std::mem::take(&mut post.mail)
         };
@@ -256,7 +288,9 @@ impl Core {
     /// Hands the lane's records to the coordinator, with the bound of those to come.
     fn flush(&mut self, board: &Board, lb: &LaneBoard) {
         // Only records no late event can still take back: those before every
-        // neighbour's horizon (mail, hence late events, come at or after it).
+        // neighbour's horizon (mail, hence late events, come at or after it). The
+        // records are in key order, so these are the first ones, and each hand-over's
+        // come after the last one's.
         let part = self.part();
         let mut bound = self.next_key();
         for v in part.strips.neighbours(part.me) {
@@ -264,16 +298,39 @@ impl Core {
                 bound = bound.min(board.lanes[v].horizon());
             }
         }
-        let (ready, kept): (Vec<Record>, Vec<Record>) = std::mem::take(&mut self.records)
-            .into_iter()
-            .partition(|r| r.0.before(bound));
-        self.records = kept;
-        {
+        let ready = self.records.partition_point(|r| r.0.before(bound));
+        self.since_flush = 0;
+        let moved = {
             let mut post = lb.post();
-            post.records.extend(ready);
+            let moved = ready > 0 || post.flushed != bound;
+            post.records.extend(self.records.drain(..ready));
             post.flushed = bound;
+            moved
+        };
+        if moved {
+            board.notify_progress();
         }
-        board.notify_progress();
+    }
+
+    /// Keeps the record of the event `key`, in key order (a lane runs its events almost
+    /// in key order: a late event's record goes in a little before the end).
+    fn keep_record(&mut self, record: Record) {
+        let at = self.records.len()
+            - self
+                .records
+                .iter()
+                .rev()
+                .take_while(|r| record.0.before(r.0))
+                .count();
+        self.records.insert(at, record);
+        self.since_flush += 1;
+    }
+
+    /// Drops the records of the events after `key` (the last ones).
+    fn drop_records_after(&mut self, key: Key) {
+        while self.records.back().is_some_and(|r| key.before(r.0)) {
+            self.records.pop_back();
+        }
     }
 
     /// Before a late event with key `key`: whether an event the lane ran after it touched
@@ -310,7 +367,7 @@ impl Core {
             n += 1;
             !gone.contains(&(n - 1))
         });
-        self.records.retain(|r| !key.before(r.0));
+        self.drop_records_after(key);
         self.done = key;
     }
 
@@ -345,12 +402,14 @@ impl Core {
 
     fn save(&self, id: usize) -> Saved {
         let e = &self.eng;
+        let disk = &e.disks[id];
         Saved {
-            id: id as u32,
-            disk: e.disks[id],
-            coords: e.cells.coords(id as u32),
-            step: e.steps[id],
+            state: disk.state,
+            next: disk.next,
             slot: e.queue.time(id),
+            coords: e.cells.coords(id as u32),
+            id: id as u32,
+            step: e.steps[id],
         }
     }
 
@@ -372,7 +431,7 @@ impl Core {
             (i as u32, strip(i)),
             j.map_or((u32::MAX, 0), |j| (j as u32, strip(j))),
         ];
-        let (counters, scanned) = (self.eng.counters, self.eng.scanned);
+        let counts = (self.eng.counters, self.eng.scanned);
         {
             let part = self
                 .eng
@@ -387,27 +446,18 @@ impl Core {
         self.eng.counters.events += 1;
         let ev = self.eng.disk_event(i);
         let skip = self.part().pushed;
-        let (now, found) = (self.eng.counters, self.eng.scanned);
         // What the event added to the counts (undone by subtraction: other steps may
         // have run after it in the lane and stay).
-        let counters = Counters {
-            collisions: now.collisions - counters.collisions,
-            events: now.events - counters.events,
-            crossings: now.crossings - counters.crossings,
-            invalidated: now.invalidated - counters.invalidated,
-            regrids: 0,
-        };
-        let scanned = (found.0 - scanned.0, found.1 - scanned.1);
+        let added = Added::between(counts, (self.eng.counters, self.eng.scanned));
         self.undo.push_back(Undo::Event {
             key,
             upto: self.done.max_key(key),
             saved,
-            counters,
-            scanned,
+            added,
             skip,
         });
         if let Some(ev) = ev {
-            self.records.push((key, ev));
+            self.keep_record((key, ev));
         }
         self.done = self.done.max_key(key);
     }
@@ -437,26 +487,25 @@ impl Core {
     pub(super) fn apply_undo(&mut self, step: &UndoStep, board: &Board) {
         match step.0 {
             Undo::Event {
-                saved,
-                counters,
-                scanned,
-                skip,
-                ..
+                saved, added, skip, ..
             } => {
                 for s in saved.iter().rev().flatten() {
                     let id = s.id as usize;
-                    self.eng.disks[id] = s.disk;
+                    self.eng.disks[id] = Disk {
+                        state: s.state,
+                        next: s.next,
+                    };
                     self.eng.cells.move_to(s.id, s.coords.0, s.coords.1);
                     self.eng.steps[id] = s.step;
                     self.eng.queue.set(id, s.slot);
                 }
                 let c = &mut self.eng.counters;
-                c.collisions -= counters.collisions;
-                c.events -= counters.events;
-                c.crossings -= counters.crossings;
-                c.invalidated -= counters.invalidated;
-                self.eng.scanned.0 -= scanned.0;
-                self.eng.scanned.1 -= scanned.1;
+                c.collisions -= u64::from(added.collisions);
+                c.events -= u64::from(added.events);
+                c.crossings -= u64::from(added.crossings);
+                c.invalidated -= u64::from(added.invalidated);
+                self.eng.scanned.0 -= u64::from(added.scanned.0);
+                self.eng.scanned.1 -= u64::from(added.scanned.1);
                 if let Some(skip) = skip {
                     board.skips.remove(skip);
                 }
@@ -469,7 +518,7 @@ impl Core {
     pub(super) fn forget_after(&mut self, key: Key) {
         self.undo.clear();
         self.done = key;
-        self.records.retain(|r| !key.before(r.0));
+        self.drop_records_after(key);
     }
 }
 
@@ -540,7 +589,7 @@ pub fn run(board: Arc<Board>, lane: Arc<Lane>, me: usize) {
                 core.stats.inner += 1;
                 core.stats.past_held += 1;
                 core.since_trim += 1;
-                if core.records.len() >= BATCH {
+                if core.since_flush >= BATCH {
                     core.flush(&board, lb);
                 }
                 continue;
@@ -602,8 +651,21 @@ pub fn run(board: Arc<Board>, lane: Arc<Lane>, me: usize) {
             core.stats.inner += 1;
         }
         core.since_trim += 1;
-        if core.records.len() >= BATCH {
+        if core.since_flush >= BATCH {
             core.flush(&board, lb);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_undo_entry_stays_small() {
+        // One is written for every event a lane runs: it had 512 bytes when it held the
+        // two disks' cache-line aligned records, 272 without.
+        let size = std::mem::size_of::<Undo>();
+        assert!(size <= 288, "an undo entry has {size} bytes");
     }
 }

@@ -294,17 +294,18 @@ impl ParallelEngine {
                 post.records.retain(|r| !to.before(r.0));
                 post.mail.retain(|m| !to.before(m.by));
             }
-            post.mail_min = post
+            let mail_min = post
                 .mail
                 .iter()
                 .filter(|m| m.t != f64::INFINITY)
                 .map(|m| Key { t: m.t, slot: m.id })
                 .fold(Key::NEVER, Key::min);
+            lb.mail_min.store(mail_min);
             lb.has_mail.store(!post.mail.is_empty(), Ordering::Release);
             let next = core.next_key();
             lb.clock.store(next);
             post.flushed = next;
-            frontier = frontier.min(next).min(post.mail_min);
+            frontier = frontier.min(next).min(mail_min);
             self.pending.extend(post.records.drain(..).map(Pending));
         }
         self.frontier = frontier;
@@ -315,8 +316,8 @@ impl ParallelEngine {
     fn collect(&mut self) {
         let mut posts: Vec<_> = self.board.lanes.iter().map(|lb| lb.post()).collect();
         let mut frontier = Key::NEVER;
-        for post in posts.iter_mut() {
-            frontier = frontier.min(post.flushed).min(post.mail_min);
+        for (post, lb) in posts.iter_mut().zip(&self.board.lanes) {
+            frontier = frontier.min(post.flushed).min(lb.mail_min.load());
             self.pending.extend(post.records.drain(..).map(Pending));
         }
         drop(posts);
@@ -528,7 +529,7 @@ impl Stepper for ParallelEngine {
                 .board
                 .lanes
                 .iter()
-                .all(|lb| lb.post().mail_min == Key::NEVER)
+                .all(|lb| lb.mail_min.load() == Key::NEVER)
     }
 
     fn closest_pair(&self) -> (f64, u32, u32) {
