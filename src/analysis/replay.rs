@@ -434,10 +434,26 @@ pub fn state_at(path: &Path, t: f64) -> Result<(Config, Snapshot)> {
     Ok((config, r.snapshot_at(0, t)))
 }
 
+/// Where a recorded run can be resumed ([`resume_point`]).
+#[derive(Debug, Clone)]
+pub struct ResumePoint {
+    /// The recorded run's config.
+    pub config: Config,
+    /// Its last snapshot (the last readable one, in a log that is not finalized).
+    pub snapshot: Snapshot,
+    /// The energy dissipated up to it.
+    pub dissipated: f64,
+    /// Whether the log was closed by its run (else it ends where the run was stopped,
+    /// or at damage: `damage`).
+    pub finalized: bool,
+    /// Where and why the log could not be read further, if it could not.
+    pub damage: Option<String>,
+}
+
 /// Where a recorded run can be resumed: its config, its last snapshot, and the energy
 /// dissipated up to it, summed from the collision records in the engine's order (so the
 /// resumed run's bookkeeping continues to the bit). Reads the whole log, replaying it.
-pub fn resume_point(path: &Path) -> Result<(Config, Snapshot, f64)> {
+pub fn resume_point(path: &Path) -> Result<ResumePoint> {
     let mut config: Option<Config> = None;
     let mut replayer: Option<Replayer> = None;
     let mut last: Option<(Snapshot, f64)> = None;
@@ -445,7 +461,7 @@ pub fn resume_point(path: &Path) -> Result<(Config, Snapshot, f64)> {
     let mut first_sample: Option<EnergySample> = None;
     // Energy dissipated by collision count, from the samples (for a log without records).
     let mut sampled: std::collections::HashMap<u64, f64> = Default::default();
-    read_log(path, |msg| {
+    let summary = read_log(path, |msg| {
         let bad = |m: String| Error::bad_log(path, m);
         match msg.topic {
             Topic::Run => {
@@ -524,5 +540,11 @@ pub fn resume_point(path: &Path) -> Result<(Config, Snapshot, f64)> {
                 ),
             })?;
     }
-    Ok((config, snap, dissipated))
+    Ok(ResumePoint {
+        config,
+        snapshot: snap,
+        dissipated,
+        finalized: summary.finalized,
+        damage: summary.damage,
+    })
 }

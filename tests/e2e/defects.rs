@@ -590,3 +590,57 @@ fn second_trial_of_the_readme() {
     let info = run(&["info", "rec.mcap"]);
     assert!(info.contains("events unknown (recovered)"), "{info}");
 }
+
+#[test]
+fn resuming_a_log_that_is_not_finalized_says_from_which_snapshot() {
+    let dir = temp_dir("resume-cut");
+    run_json(
+        &dir,
+        &[SMALL, &["--until-cpp", "30", "--out", "whole.mcap"]].concat(),
+    );
+    let resume = |log: &str| {
+        let o = granlog(
+            &[
+                "run",
+                "-q",
+                "--resume",
+                log,
+                "--until-cpp",
+                "40",
+                "--out",
+                "more.mcap",
+                "--force",
+            ],
+            &dir,
+        );
+        assert_eq!(o.status.code(), Some(0), "{log}: {}", stderr(&o));
+        stderr(&o)
+    };
+    // A finalized log resumes without a word.
+    let said = resume("whole.mcap");
+    assert!(!said.contains("warning"), "{said}");
+    let whole = granlog::analysis::replay::resume_point(&dir.join("whole.mcap")).unwrap();
+    assert!(whole.finalized && whole.damage.is_none());
+    // Its first two thirds (as a killed run leaves it): the run goes on from an earlier
+    // snapshot, and says which.
+    let bytes = std::fs::read(dir.join("whole.mcap")).unwrap();
+    std::fs::write(dir.join("cut.mcap"), &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let point = granlog::analysis::replay::resume_point(&dir.join("cut.mcap")).unwrap();
+    assert!(!point.finalized);
+    assert!(
+        point.snapshot.collisions < whole.snapshot.collisions,
+        "{} {}",
+        point.snapshot.collisions,
+        whole.snapshot.collisions
+    );
+    let said = resume("cut.mcap");
+    assert_eq!(said.lines().count(), 1, "{said}");
+    assert!(
+        said.contains("warning: cut.mcap is not finalized")
+            && said.contains(&format!(
+                "last readable snapshot, t = {} after {} collisions",
+                point.snapshot.time, point.snapshot.collisions
+            )),
+        "{said}"
+    );
+}

@@ -382,7 +382,19 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
     let sim = match &args.resume {
         None => Simulation::new(&config)?,
         Some(log) => {
-            let (_, snap, dissipated) = granlog::analysis::replay::resume_point(log)?;
+            let point = granlog::analysis::replay::resume_point(log)?;
+            let (snap, dissipated) = (point.snapshot, point.dissipated);
+            if !point.finalized {
+                // A killed run's log is the usual thing to resume; say which point of it.
+                let why = point.damage.map_or(String::new(), |d| format!(" ({d})"));
+                crate::say(&format!(
+                    "granlog: warning: {} is not finalized{why}: resuming from its last readable snapshot, \
+                     t = {} after {} collisions",
+                    log.display(),
+                    snap.time,
+                    snap.collisions
+                ));
+            }
             let cpp = 2.0 * snap.collisions as f64 / config.n as f64;
             if config.stop.until_cpp.is_some_and(|x| x <= cpp)
                 || config.stop.until_time.is_some_and(|t| t <= snap.time)

@@ -1715,8 +1715,12 @@ pub fn make_original(dir: &Path, spec: &Spec) -> Result<std::path::PathBuf, Stri
         Make::Resumed(config, until_cpp) => {
             let first = dir.join(format!("{}.first.mcap", spec.name));
             record_to(&first, config)?;
-            let (mut config, snap, dissipated) =
-                granlog::analysis::replay::resume_point(&first).map_err(err)?;
+            let granlog::analysis::replay::ResumePoint {
+                mut config,
+                snapshot: snap,
+                dissipated,
+                ..
+            } = granlog::analysis::replay::resume_point(&first).map_err(err)?;
             config.stop.until_cpp = Some(*until_cpp);
             let from = granlog::run::observer::ResumedFrom {
                 log: first.display().to_string(),
