@@ -610,6 +610,11 @@ impl Engine {
         self.bx
     }
 
+    /// Cell columns of its grid (as many as rows).
+    pub fn columns(&self) -> u32 {
+        self.cells.nc
+    }
+
     /// Work counters.
     pub fn counters(&self) -> Counters {
         self.counters

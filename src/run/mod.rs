@@ -171,6 +171,12 @@ impl Simulation {
         self
     }
 
+    /// The threads the run will use: those asked for where the grid holds that many
+    /// strips, else as many as it holds (1: the serial engine).
+    pub fn threads(&self) -> usize {
+        ParallelEngine::lanes_for(self.engine.columns(), self.threads)
+    }
+
     /// Runs to the first stop condition; see [`simulate`].
     pub fn run<O: Observer>(self, observer: &mut O, control: &Control) -> Result<RunEnd> {
         match ParallelEngine::new(self.engine, self.threads) {

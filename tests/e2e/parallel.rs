@@ -252,3 +252,51 @@ fn without_threads_a_million_disks_use_two_and_fewer_one() {
     told.extend(["--threads", "1"]);
     assert_eq!(lanes_used(&told, &dir), 0);
 }
+
+#[test]
+fn threads_past_the_strips_or_the_cores_are_said_and_not_started() {
+    let dir = temp_dir("parallel-capped");
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    // N = 2·10⁴ at η = 0.1: a grid of 158 columns, four strips of 36 at most.
+    let args = |threads: &'static str, n: &'static str| {
+        vec![
+            "run",
+            "--json",
+            "-q",
+            "--n",
+            n,
+            "--until-cpp",
+            "2",
+            "--no-record",
+            "--threads",
+            threads,
+        ]
+    };
+    let run = |a: &[&str]| {
+        let o = granlog(a, &dir);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        (json["threads"].as_u64().unwrap(), stderr(&o))
+    };
+    let (threads, said) = run(&args("255", "20000"));
+    assert_eq!(threads, 4);
+    assert!(
+        said.contains("--threads 255: the grid (158 cells wide) holds 4 strips")
+            && said.contains("running on 4 threads"),
+        "{said}"
+    );
+    assert_eq!(said.contains("4 threads on"), cores < 4, "{said}");
+    assert_eq!(lanes_used(&args("255", "20000"), &dir), 4);
+    // Too narrow for two strips: one thread, and the user is told.
+    let (threads, said) = run(&args("2", "2000"));
+    assert_eq!(threads, 1);
+    assert!(said.contains("holds 1 strip of"), "{said}");
+    assert_eq!(lanes_used(&args("2", "2000"), &dir), 0);
+    // As asked: not a word.
+    let (threads, said) = run(&args("2", "20000"));
+    assert_eq!(
+        (threads, said.contains("warning")),
+        (2, cores < 2),
+        "{said}"
+    );
+}

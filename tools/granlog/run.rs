@@ -122,7 +122,7 @@ pub struct RunArgs {
     check_every: Option<u64>,
     /// Run the events on P threads: the box is cut into P strips, one thread each. The
     /// log is byte for byte the one a single thread records. Where the grid is too
-    /// narrow for P strips of 36 cells, fewer (a single thread below N ≈ 4·10⁴ at η = 0.1).
+    /// narrow for P strips of 36 cells, fewer (a single thread below N ≈ 4·10³ at η = 0.1).
     /// Default: two threads from N = 10⁶ on a machine with two cores or more (measured
     /// there: 1.15–1.25 times one thread's speed), one below.
     #[arg(long, value_name = "P",
@@ -420,14 +420,30 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
             Simulation::resume(&config, from, snap.disks(), dissipated)?
         }
     };
-    let threads = args.threads.map_or_else(
-        || {
-            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-            granlog::engine::parallel::default_threads(config.n, cores)
-        },
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let asked = args.threads.map_or_else(
+        || granlog::engine::parallel::default_threads(config.n, cores),
         usize::from,
     );
-    let sim = sim.with_threads(threads);
+    let sim = sim.with_threads(asked);
+    let threads = sim.threads();
+    if threads < asked {
+        crate::say(&format!(
+            "granlog: warning: --threads {asked}: the grid ({} cells wide) holds {threads} \
+             strip{} of at least {} cells; running on {threads} thread{}",
+            sim.engine().columns(),
+            if threads == 1 { "" } else { "s" },
+            granlog::engine::parallel::strips::MIN_STRIP,
+            if threads == 1 { "" } else { "s" },
+        ));
+    }
+    if threads > cores {
+        crate::say(&format!(
+            "granlog: warning: {threads} threads on {cores} core{}: the threads wait for each \
+             other's turn on a core, which is slower than one thread (the log is the same)",
+            if cores == 1 { "" } else { "s" }
+        ));
+    }
     let first = sim.engine().counters().collisions;
     setup.finish();
     let setup_seconds = started.elapsed().as_secs_f64();
@@ -447,6 +463,7 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
     let done = Done {
         config: &config,
         end: &end,
+        threads,
         first,
         setup: setup_seconds,
         wall,
@@ -555,6 +572,8 @@ fn render_bytes(b: u64) -> String {
 struct Done<'a> {
     config: &'a Config,
     end: &'a RunEnd,
+    /// Threads the events ran on.
+    threads: usize,
     /// Collisions before the run (a resumed run's predecessor's).
     first: u64,
     /// Seconds of set-up (placement and first predictions, or the resumed log's replay).
@@ -589,6 +608,7 @@ impl Done<'_> {
             "eta": config.eta,
             "law": config.restitution.name(),
             "recorded": self.log.is_some(),
+            "threads": self.threads,
             "collisions": self.collisions(),
             "collisions_total": end.collisions,
             "events": end.events,
@@ -622,8 +642,12 @@ impl Done<'_> {
         } else {
             format!("{:.2} collisions per particle, 2C/N", cpp(end.collisions))
         };
+        let on = match self.threads {
+            1 => String::new(),
+            p => format!(" on {p} threads"),
+        };
         let mut s = format!(
-            "{} collisions ({span}), {} events in {}: {:.3} M collisions/s\n",
+            "{} collisions ({span}), {} events in {}{on}: {:.3} M collisions/s\n",
             self.collisions(),
             end.events,
             render_duration(self.wall),

@@ -533,9 +533,16 @@ const NAP: Duration = Duration::from_micros(200);
 /// Spins a lane waits for a neighbour before it sleeps.
 const SPINS: u32 = 2000;
 
+/// With more lanes than cores, a waiting lane gives up its core every this many spins
+/// (4 lanes on 2 cores, N = 2·10⁴: 27.5 s → 2.1 s; with a core per lane it measured no
+/// gain, docs/performance.md).
+const YIELD_EVERY: u32 = 64;
+
 /// The lane thread: runs lane `me` until the board says quit.
 pub fn run(board: Arc<Board>, lane: Arc<Lane>, me: usize) {
     let lb = &board.lanes[me];
+    // More lanes than cores: the neighbour a lane waits for may be waiting for its core.
+    let crowded = board.lanes.len() > std::thread::available_parallelism().map_or(1, |n| n.get());
     let mut core = lane.core();
     let mut spins = 0u32;
     let mut napped = false;
@@ -626,7 +633,11 @@ pub fn run(board: Arc<Board>, lane: Arc<Lane>, me: usize) {
                     .0;
                 lb.sleeping.store(false, Ordering::Release);
             } else {
-                std::hint::spin_loop();
+                if crowded && spins.is_multiple_of(YIELD_EVERY) {
+                    std::thread::yield_now();
+                } else {
+                    std::hint::spin_loop();
+                }
             }
             continue;
         }

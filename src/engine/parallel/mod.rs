@@ -125,16 +125,16 @@ pub struct ParallelEngine {
 }
 
 impl ParallelEngine {
-    /// Runs `engine`'s events on `threads` lanes, or gives the engine back when its grid
-    /// is too narrow for two strips of [`strips::MIN_STRIP`] columns (or `threads` < 2).
+    /// Runs `engine`'s events on [`ParallelEngine::lanes_for`] lanes, or gives the engine
+    /// back when that is one (its grid too narrow for two strips, or `threads` < 2).
     pub fn new(mut world: Engine, threads: usize) -> Result<Self, Box<Engine>> {
-        let p = Strips::count(world.cells.nc, threads);
-        if threads < 2 || p < 2 {
+        let threads = Self::lanes_for(world.cells.nc, threads);
+        if threads < 2 {
             return Err(Box::new(world));
         }
         let base = world.counters;
         let skips = std::mem::take(&mut world.skips);
-        let strips = Arc::new(Strips::new(world.cells.nc, p));
+        let strips = Arc::new(Strips::new(world.cells.nc, threads));
         let board = Arc::new(Board::new(&vec![Key::NEVER; threads], skips));
         board.pause.store(true, Ordering::Release);
         let mut engine = ParallelEngine {
@@ -168,6 +168,15 @@ impl ParallelEngine {
         engine.wait_paused();
         engine.refresh_after_pause(None);
         Ok(engine)
+    }
+
+    /// The threads `threads` asked for give on a grid of `nc` columns: as many strips of
+    /// [`strips::MIN_STRIP`] columns as it holds, at most `threads`; 1: the serial engine.
+    pub fn lanes_for(nc: u32, threads: usize) -> usize {
+        match Strips::count(nc, threads) {
+            p if threads < 2 || p < 2 => 1,
+            p => p,
+        }
     }
 
     /// Files the world's grid and queue entries into `count` lanes (the strips of the
