@@ -420,6 +420,17 @@ impl Config {
         }
         if let Some(x) = s.t_floor {
             positive("stop.t_floor", x)?;
+            // The temperature only falls: a floor at or above the start is met at once.
+            if x >= self.t0 {
+                return Err(Error::config(
+                    "stop.t_floor",
+                    format!(
+                        "{x} is not below the initial temperature t0 = {}: the run would stop \
+                         at its first collision",
+                        self.t0
+                    ),
+                ));
+            }
         }
         if let Some(x) = s.wall_limit_s {
             positive("stop.wall_limit_s", x)?;
@@ -581,6 +592,21 @@ mod tests {
         c.eta = 0.4; // L = 3.96σ
         let e = c.validate().unwrap_err().to_string();
         assert!(e.contains("less than four diameters"), "{e}");
+    }
+
+    #[test]
+    fn a_temperature_floor_must_lie_below_the_start() {
+        let mut c = Config::default();
+        c.stop.t_floor = Some(0.99);
+        c.validate().unwrap();
+        for floor in [1.0, 2.0] {
+            c.stop.t_floor = Some(floor);
+            let e = c.validate().unwrap_err().to_string();
+            assert!(
+                e.contains("not below the initial temperature t0 = 1"),
+                "{e}"
+            );
+        }
     }
 
     #[test]
