@@ -154,6 +154,12 @@ impl fmt::Display for Error {
                 path.display(),
                 path.display()
             ),
+            // A positional argument is named in capitals (OUTPUT), an option without its dashes.
+            Error::Argument { name, message }
+                if name.starts_with(|c: char| c.is_ascii_uppercase()) =>
+            {
+                write!(f, "{name}: {message}")
+            }
             Error::Argument { name, message } => write!(f, "--{name}: {message}"),
             Error::OutOfRange { path, message } => write!(f, "{}: {message}", path.display()),
             Error::Sweep { source, problems } => {

@@ -316,7 +316,8 @@ fn compare_times(
         report.differing_times.0 += 1;
         report.differing_times.1.get_or_insert_with(|| {
             format!(
-                "{}: log_time {} vs {}, publish_time {} vs {} (ns)",
+                "{}: MCAP log_time {} vs {}, publish_time {} vs {} (raw: the bits of t from \
+                 format 4 on, nanoseconds before)",
                 what(),
                 a.0,
                 b.0,

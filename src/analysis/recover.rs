@@ -92,7 +92,7 @@ impl RecoverReport {
 /// Copies the longest verifying prefix of the log `input` into `output` and finalizes
 /// it. A log that is complete and verifies is left alone ([`Recovery::AlreadyComplete`]).
 pub fn recover(input: &Path, output: &Path, force: bool) -> Result<Recovery> {
-    crate::log::refuse_same_file(input, output, "the recovered log")?;
+    crate::log::refuse_same_file(input, output, "the recovered log", "OUTPUT")?;
     // A log without collision records has nothing to replay: its samples and snapshots
     // are kept as they are ([`recover_without_records`]).
     let head = read_log(input, |m| {

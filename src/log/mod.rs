@@ -43,18 +43,20 @@ fn same_inode(_: &std::fs::Metadata, _: &std::fs::Metadata) -> bool {
 }
 
 /// Refuses an `output` that is the file `input` (see [`same_file`]); `what` names the
-/// output in the message.
+/// output in the message, `arg` the argument that gave it (`out` for `--out`, or a
+/// positional argument's name in capitals, such as `OUTPUT`).
 pub fn refuse_same_file(
     input: &std::path::Path,
     output: &std::path::Path,
     what: &str,
+    arg: &str,
 ) -> crate::Result<()> {
     // The output is written under its partial name first: that must not be the input
     // either (`granlog recover NAME.mcap.partial NAME.mcap`).
     let partial = crate::output::partial_path(output);
     if same_file(input, &partial) {
         return Err(crate::Error::argument(
-            "out",
+            arg,
             format!(
                 "{what} is written as {} first, which is the input: give another output \
                  (e.g. {})",
@@ -65,7 +67,7 @@ pub fn refuse_same_file(
     }
     if same_file(input, output) {
         return Err(crate::Error::argument(
-            "out",
+            arg,
             format!(
                 "{what} would overwrite {} (the same file{}): give another output",
                 input.display(),

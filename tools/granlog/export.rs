@@ -76,7 +76,7 @@ pub fn export(args: ExportArgs) -> Result<Outcome> {
              one state on standard output use `granlog replay LOG --at T --out -`",
         ));
     }
-    granlog::log::refuse_same_file(&args.log, &args.out, "the export")?;
+    granlog::log::refuse_same_file(&args.log, &args.out, "the export", "out")?;
     let output = Output::create(&args.out, args.force, OnFailure::Remove)?;
     let io = |output: &Output| {
         let path = output.writing_to().to_path_buf();

@@ -48,7 +48,7 @@ pub fn replay(args: ReplayArgs) -> Result<Outcome> {
     let to_stdout = args.out.as_deref() == Some(std::path::Path::new("-"));
     let output = match &args.out {
         Some(out) if !to_stdout => {
-            granlog::log::refuse_same_file(&args.log, out, "--out")?;
+            granlog::log::refuse_same_file(&args.log, out, "the table", "out")?;
             Some(Output::create(out, args.force, OnFailure::Remove)?)
         }
         _ => None,

@@ -344,8 +344,8 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
     }
     if let (Some(input), false) = (args.from.as_ref().or(args.resume.as_ref()), args.no_record) {
         // Neither the log nor its partial file may be the one being read.
-        refuse_same_file(input, &args.out, "the output log")?;
-        refuse_same_file(input, &partial_path(&args.out), "the output log")?;
+        refuse_same_file(input, &args.out, "the output log", "out")?;
+        refuse_same_file(input, &partial_path(&args.out), "the output log", "out")?;
     }
     if let Some(available) = memory_available() {
         let needed = granlog::engine::memory_estimate(&config);
