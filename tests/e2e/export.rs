@@ -276,3 +276,65 @@ fn the_foxglove_companion_holds_scenes_energy_and_rates() {
     assert_eq!(plotted, recorded);
     assert!(recorded[0].1 > 0.0);
 }
+
+/// The CSV's metadata file beside it replaces nothing without --force: a config saved as
+/// `state.json` survives `export --format csv --out state.csv`.
+#[test]
+fn the_csv_metadata_overwrites_no_file_without_force() {
+    let dir = temp_dir("export-csv-side");
+    ok(
+        &dir,
+        &[
+            "run",
+            "--n",
+            "200",
+            "--until-cpp",
+            "2",
+            "-q",
+            "--out",
+            "a.mcap",
+        ],
+    );
+    std::fs::write(dir.join("state.json"), "{\"n\": 200}\n").unwrap();
+    let export = |extra: &[&str]| {
+        let mut a = vec![
+            "export",
+            "a.mcap",
+            "--format",
+            "csv",
+            "--snapshots",
+            "0",
+            "--out",
+            "state.csv",
+        ];
+        a.extend_from_slice(extra);
+        granlog(&a, &dir)
+    };
+    let o = export(&[]);
+    assert_refused(&o, "state.json exists");
+    assert!(!dir.join("state.csv").exists(), "the table was written");
+    assert_eq!(
+        std::fs::read_to_string(dir.join("state.json")).unwrap(),
+        "{\"n\": 200}\n"
+    );
+    let o = export(&["--force"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(std::fs::read_to_string(dir.join("state.json"))
+        .unwrap()
+        .contains("\"collisions\""));
+    // A table named .json would be its own metadata.
+    let o = granlog(
+        &[
+            "export",
+            "a.mcap",
+            "--format",
+            "csv",
+            "--snapshots",
+            "0",
+            "--out",
+            "t.json",
+        ],
+        &dir,
+    );
+    assert_refused(&o, "another extension");
+}

@@ -72,11 +72,34 @@ pub fn export(args: ExportArgs) -> Result<Outcome> {
     if args.out.as_os_str() == "-" {
         return Err(Error::argument(
             "out",
-            "export writes a file (csv: with FILE.json beside it), not standard output; for \
+            "export writes a file (csv: with its metadata beside it in NAME.json), not standard output; for \
              one state on standard output use `granlog replay LOG --at T --out -`",
         ));
     }
     granlog::log::refuse_same_file(&args.log, &args.out, "the export", "out")?;
+    if args.format == Format::Csv {
+        // The metadata goes beside the table, under the same name with .json: refused
+        // before anything is written, as the table itself is, if it would replace a file
+        // (a config saved as state.json, say) or the log.
+        let side = args.out.with_extension("json");
+        granlog::log::refuse_same_file(&args.log, &side, "the metadata", "out")?;
+        if side == args.out {
+            return Err(Error::argument(
+                "out",
+                "the CSV's metadata goes beside it with the extension .json: give the table \
+                 another extension (e.g. state.csv)",
+            ));
+        }
+        if !args.force && side.exists() {
+            return Err(Error::argument(
+                "out",
+                format!(
+                    "{} exists (the CSV's metadata goes there): --force overwrites it",
+                    side.display()
+                ),
+            ));
+        }
+    }
     let output = Output::create(&args.out, args.force, OnFailure::Remove)?;
     let io = |output: &Output| {
         let path = output.writing_to().to_path_buf();
@@ -117,6 +140,7 @@ pub fn export(args: ExportArgs) -> Result<Outcome> {
     if let Some(meta) = sidecar {
         let side = path.with_extension("json");
         let text = serde_json::to_string_pretty(&meta).expect("JSON serialises") + "\n";
+        // Checked before the table was written: overwritten only with --force.
         let out = Output::create(&side, true, OnFailure::Remove)?;
         std::io::Write::write_all(&mut out.file(), text.as_bytes()).map_err(io(&out))?;
         out.commit()?;
