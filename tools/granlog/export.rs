@@ -72,8 +72,9 @@ pub fn export(args: ExportArgs) -> Result<Outcome> {
     if args.out.as_os_str() == "-" {
         return Err(Error::argument(
             "out",
-            "export writes a file (csv: with its metadata beside it in NAME.json), not standard output; for \
-             one state on standard output use `granlog replay LOG --at T --out -`",
+            "export writes a file (csv: with its metadata beside it in NAME.json), not \
+             standard output; for one state on standard output use \
+             `granlog replay LOG --at T --out -`",
         ));
     }
     granlog::log::refuse_same_file(&args.log, &args.out, "the export", "out")?;

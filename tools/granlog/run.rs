@@ -124,7 +124,7 @@ pub struct RunArgs {
     /// log is byte for byte the one a single thread records. Where the grid is too
     /// narrow for P strips of 36 cells, fewer (a single thread below N ≈ 4·10³ at η = 0.1).
     /// Default: two threads from N = 10⁶ on a machine with two cores or more (measured
-    /// there: 1.15–1.25 times one thread's speed), one below.
+    /// there: 1.1–1.25 times one thread's speed), one below.
     #[arg(long, value_name = "P",
           value_parser = clap::value_parser!(u16).range(1..=255))]
     threads: Option<u16>,
@@ -388,8 +388,8 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
                 // A killed run's log is the usual thing to resume; say which point of it.
                 let why = point.damage.map_or(String::new(), |d| format!(" ({d})"));
                 crate::say(&format!(
-                    "granlog: warning: {} is not finalized{why}: resuming from its last readable snapshot, \
-                     t = {} after {} collisions",
+                    "granlog: warning: {} is not finalized{why}: resuming from its last \
+                     readable snapshot, t = {} after {} collisions",
                     log.display(),
                     snap.time,
                     snap.collisions
@@ -427,7 +427,8 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
     );
     let sim = sim.with_threads(asked);
     let threads = sim.threads();
-    if threads < asked {
+    // Said only to a user who asked: the default asks for two where the grid has room.
+    if args.threads.is_some() && threads < asked {
         crate::say(&format!(
             "granlog: warning: --threads {asked}: the grid ({} cells wide) holds {threads} \
              strip{} of at least {} cells; running on {threads} thread{}",
