@@ -140,6 +140,8 @@ pub struct LaneStats {
     pub idle: u64,
     /// Inner events run while an earlier edge event of the lane waited.
     pub past_held: u64,
+    /// The undo log's length summed over the events run (over `inner + edge`: its mean).
+    pub undo_len_sum: u64,
 }
 
 /// One lane.
@@ -417,6 +419,19 @@ impl Core {
     fn run_event(&mut self, key: Key) {
         let i = key.slot as usize;
         let next = self.eng.disks[i].next;
+        if next.t == key.t {
+            // What the partner's undo entry and the event read of it, asked for at once
+            // so that the misses overlap (read one after the other, each waited).
+            let e = &self.eng;
+            let j = next.partner as usize;
+            e.queue.prefetch(j);
+            e.cells.prefetch_coords(next.partner);
+            if let (Some(d), Some(s)) = (e.disks.get(j), e.steps.get(j)) {
+                crate::engine::memory::prefetch(d);
+                crate::engine::memory::prefetch(s);
+            }
+        }
+        self.eng.queue.prefetch(i);
         // The partner is written only if the collision is valid, which needs it filed
         // near; a far partner's record is not read.
         let j = (next.t == key.t && self.eng.cells.within(key.slot, next.partner, PARTNER_REACH))
@@ -460,6 +475,7 @@ impl Core {
             self.keep_record((key, ev));
         }
         self.done = self.done.max_key(key);
+        self.stats.undo_len_sum += self.undo.len() as u64;
     }
 
     /// Lets go of what undoes events the coordinator has handed on.
