@@ -45,18 +45,19 @@
 
 pub mod board;
 pub mod lane;
+pub mod merge;
 pub mod part;
 pub mod strips;
 
-use std::collections::BinaryHeap;
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
 use crate::config::Config;
-use crate::engine::parallel::board::{Board, Key, Record};
+use crate::engine::parallel::board::{Board, Key};
 use crate::engine::parallel::lane::{Core, Lane};
+use crate::engine::parallel::merge::Streams;
 use crate::engine::parallel::part::Part;
 use crate::engine::parallel::strips::Strips;
 use crate::engine::queue::EventQueue;
@@ -78,28 +79,6 @@ pub fn default_threads(n: u64, cores: usize) -> usize {
     }
 }
 
-/// A record waiting to be handed on, ordered so that the earliest key is the heap's top.
-#[derive(Debug)]
-struct Pending(Record);
-
-impl PartialEq for Pending {
-    fn eq(&self, other: &Self) -> bool {
-        self.0 .0 == other.0 .0
-    }
-}
-impl Eq for Pending {}
-impl PartialOrd for Pending {
-    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(other))
-    }
-}
-impl Ord for Pending {
-    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        // Reversed: the earliest key is the top of the (max-)heap.
-        other.0 .0.order(self.0 .0)
-    }
-}
-
 /// The serial engine's events on several threads (see the module doc).
 #[derive(Debug)]
 pub struct ParallelEngine {
@@ -110,7 +89,7 @@ pub struct ParallelEngine {
     lanes: Vec<Arc<Lane>>,
     threads: Vec<JoinHandle<()>>,
     /// Records taken from the lanes, not yet handed on.
-    pending: BinaryHeap<Pending>,
+    pending: Streams,
     /// No lane can still make a record before this.
     frontier: Key,
     /// Counters of the work before the lanes' own (theirs start from zero at each
@@ -143,7 +122,7 @@ impl ParallelEngine {
             board,
             lanes: Vec::new(),
             threads: Vec::new(),
-            pending: BinaryHeap::new(),
+            pending: Streams::new(threads),
             frontier: Key::NEVER,
             base,
             scheduled: [f64::INFINITY; 2],
@@ -293,7 +272,7 @@ impl ParallelEngine {
             for core in cores.iter_mut() {
                 core.forget_after(to);
             }
-            self.pending.retain(|p| !to.before(p.0 .0));
+            self.pending.drop_after(to);
         }
         let mut frontier = Key::NEVER;
         for (s, core) in cores.iter().enumerate() {
@@ -315,7 +294,7 @@ impl ParallelEngine {
             lb.clock.store(next);
             post.flushed = next;
             frontier = frontier.min(next).min(mail_min);
-            self.pending.extend(post.records.drain(..).map(Pending));
+            self.pending.take(s, &mut post.records);
         }
         self.frontier = frontier;
     }
@@ -325,9 +304,9 @@ impl ParallelEngine {
     fn collect(&mut self) {
         let mut posts: Vec<_> = self.board.lanes.iter().map(|lb| lb.post()).collect();
         let mut frontier = Key::NEVER;
-        for (post, lb) in posts.iter_mut().zip(&self.board.lanes) {
+        for (s, (post, lb)) in posts.iter_mut().zip(&self.board.lanes).enumerate() {
             frontier = frontier.min(post.flushed).min(lb.mail_min.load());
-            self.pending.extend(post.records.drain(..).map(Pending));
+            self.pending.take(s, &mut post.records);
         }
         drop(posts);
         self.frontier = frontier;
@@ -410,10 +389,13 @@ impl Stepper for ParallelEngine {
         self.resume();
         loop {
             let horizon = self.horizon();
-            let head = self.pending.peek().map(|p| p.0 .0);
-            if let Some(key) = head.filter(|k| k.before(self.frontier) && k.before(horizon)) {
-                let Some(Pending((key_, mut ev))) = self.pending.pop() else {
-                    unreachable!("the heap has a top")
+            let top = self.pending.peek();
+            let head = top.map(|(k, _)| k);
+            if let Some((key, s)) =
+                top.filter(|(k, _)| k.before(self.frontier) && k.before(horizon))
+            {
+                let Some((key_, mut ev)) = self.pending.pop(s) else {
+                    unreachable!("the stream has a head")
                 };
                 debug_assert_eq!(key_, key);
                 let w = &mut self.world;
@@ -454,7 +436,7 @@ impl Stepper for ParallelEngine {
             if self
                 .pending
                 .peek()
-                .is_some_and(|p| p.0 .0.before(self.frontier))
+                .is_some_and(|(k, _)| k.before(self.frontier))
                 || !self.frontier.before(horizon)
             {
                 continue;
