@@ -106,6 +106,11 @@ pub struct Core {
     /// Edge events the lane waits to run, taken out of its queue meanwhile, so that it
     /// can run the inner events that come after them far from their disks.
     held: Vec<Key>,
+    /// Keys of edge events known to meet nothing the lane ran after them: held when no
+    /// event after them had run, and every event after them run since was run past them
+    /// while they were held (checked far from them). Their late check is skipped
+    /// ([`Core::late`]).
+    clean: Vec<Key>,
     /// The latest key run (since the last settle or partition): an event before it is
     /// *late* (set up by mail after the lane ran past its time).
     done: Key,
@@ -115,6 +120,8 @@ pub struct Core {
     since_flush: u32,
     /// Events run since the undo log was last trimmed.
     since_trim: u32,
+    /// Events run since the lane last published its clock.
+    since_publish: u32,
     /// What the lane did, for the measurements of docs/performance.md.
     pub(super) stats: LaneStats,
 }
@@ -140,6 +147,10 @@ pub struct LaneStats {
     pub idle: u64,
     /// Inner events run while an earlier edge event of the lane waited.
     pub past_held: u64,
+    /// Late events whose check was skipped: their key was clean.
+    pub clean_skips: u64,
+    /// Late events checked against the undo log.
+    pub late_checks: u64,
     /// The undo log's length summed over the events run (over `inner + edge`: its mean).
     pub undo_len_sum: u64,
 }
@@ -159,6 +170,7 @@ impl Lane {
                 eng,
                 undo: VecDeque::new(),
                 held: Vec::new(),
+                clean: Vec::new(),
                 done: Key {
                     t: f64::NEG_INFINITY,
                     slot: 0,
@@ -166,6 +178,7 @@ impl Lane {
                 records: VecDeque::new(),
                 since_flush: 0,
                 since_trim: 0,
+                since_publish: 0,
                 stats: LaneStats::default(),
             }),
         }
@@ -208,6 +221,9 @@ impl Core {
         if !self.held.contains(&key) {
             self.eng.queue.set(key.slot as usize, f64::INFINITY);
             self.held.push(key);
+            if !key.before(self.done) && !self.clean.contains(&key) {
+                self.clean.push(key);
+            }
         }
     }
 
@@ -279,6 +295,7 @@ impl Core {
                 .unhold(m.id)
                 .unwrap_or_else(|| self.eng.queue.time(m.id as usize));
             self.eng.queue.set(m.id as usize, m.t);
+            self.clean.retain(|k| k.slot != m.id);
             self.undo.push_back(Undo::Mail {
                 key: m.by,
                 id: m.id,
@@ -335,23 +352,60 @@ impl Core {
         }
     }
 
+    /// Before the event `key`: if it is late (before an event the lane has run), undoes
+    /// what it meets ([`Core::undo_what_a_late_event_meets`]), unless it is known to
+    /// meet nothing (its key is clean).
+    fn late(&mut self, key: Key, board: &Board) {
+        if !key.before(self.done) {
+            return;
+        }
+        if self.clean.contains(&key) {
+            debug_assert!(
+                !self.meets(key, &self.events_after(key)),
+                "a clean key meets"
+            );
+            self.stats.clean_skips += 1;
+            return;
+        }
+        self.stats.late_checks += 1;
+        self.undo_what_a_late_event_meets(key, board);
+    }
+
+    /// After the event `key` (of disk `i` and maybe `j`), run past the held events or
+    /// not: keeps the clean keys that stay clean. One stops being clean when an event
+    /// after it runs unchecked against it (it is not held), or its disk's event runs.
+    fn keep_clean(&mut self, key: Key, ids: [u32; 2], past_held: bool) {
+        let held = &self.held;
+        self.clean.retain(|k| {
+            *k != key
+                && !ids.contains(&k.slot)
+                && (!k.before(key) || (past_held && held.contains(k)))
+        });
+    }
+
+    /// Whether one of the events at places `later` of the undo log touched what the event
+    /// `key` touches (both within [`REACH`] cells of their disks).
+    fn meets(&self, key: Key, later: &[usize]) -> bool {
+        let c = &self.eng.cells;
+        let (x, y) = c.coords(key.slot);
+        later.iter().any(|&n| match &self.undo[n] {
+            Undo::Event { saved, .. } => saved[0].is_some_and(|s| {
+                c.apart(s.coords.0, x) <= 2 * REACH && c.apart(s.coords.1, y) <= 2 * REACH
+            }),
+            Undo::Mail { .. } => false,
+        })
+    }
+
     /// Before a late event with key `key`: whether an event the lane ran after it touched
     /// what it touches (both within [`REACH`] cells of their disks), and if so, undoes
     /// every event the lane ran after it, so that it runs in the serial order.
     fn undo_what_a_late_event_meets(&mut self, key: Key, board: &Board) {
         let later = self.events_after(key);
-        let c = &self.eng.cells;
-        let (x, y) = c.coords(key.slot);
-        let meets = later.iter().any(|&n| match &self.undo[n] {
-            Undo::Event { saved, .. } => saved[0].is_some_and(|s| {
-                c.apart(s.coords.0, x) <= 2 * REACH && c.apart(s.coords.1, y) <= 2 * REACH
-            }),
-            Undo::Mail { .. } => false,
-        });
-        if !meets {
+        if !self.meets(key, &later) {
             return;
         }
         self.stats.late_undone += 1;
+        self.clean.clear();
         // The held events go back in the queue first: an undone step may set their
         // disks' entries.
         self.release_held();
@@ -402,21 +456,23 @@ impl Core {
             .all(|v| key.before(board.lanes[v].horizon()))
     }
 
-    fn save(&self, id: usize) -> Saved {
+    /// What undoes an event's change of disk `id`, whose queue entry is `slot`.
+    fn save(&self, id: usize, slot: f64) -> Saved {
         let e = &self.eng;
         let disk = &e.disks[id];
         Saved {
             state: disk.state,
             next: disk.next,
-            slot: e.queue.time(id),
+            slot,
             coords: e.cells.coords(id as u32),
             id: id as u32,
             step: e.steps[id],
         }
     }
 
-    /// Runs disk `slot`'s event, due at `key.t`, keeping what undoes it.
-    fn run_event(&mut self, key: Key) {
+    /// Runs disk `slot`'s event, due at `key.t`, keeping what undoes it (`past_held`: run
+    /// past the held events, checked far from them).
+    fn run_event(&mut self, key: Key, past_held: bool) {
         let i = key.slot as usize;
         let next = self.eng.disks[i].next;
         if next.t == key.t {
@@ -436,7 +492,13 @@ impl Core {
         // near; a far partner's record is not read.
         let j = (next.t == key.t && self.eng.cells.within(key.slot, next.partner, PARTNER_REACH))
             .then_some(next.partner as usize);
-        let saved = [Some(self.save(i)), j.map(|j| self.save(j))];
+        // Disk i's entry is the event's own time (an event runs from the queue, the held
+        // ones put back first), known without reading its line.
+        debug_assert_eq!(self.eng.queue.time(i), key.t);
+        let saved = [
+            Some(self.save(i, key.t)),
+            j.map(|j| self.save(j, self.eng.queue.time(j))),
+        ];
         let strip = |id: usize| {
             let c = &self.eng.cells;
             let strips = &self.part().strips;
@@ -473,6 +535,9 @@ impl Core {
         });
         if let Some(ev) = ev {
             self.keep_record((key, ev));
+        }
+        if !self.clean.is_empty() {
+            self.keep_clean(key, [before[0].0, before[1].0], past_held);
         }
         self.done = self.done.max_key(key);
         self.stats.undo_len_sum += self.undo.len() as u64;
@@ -533,6 +598,7 @@ impl Core {
     /// After a rollback to `key`: forgets the undone steps and the records after it.
     pub(super) fn forget_after(&mut self, key: Key) {
         self.undo.clear();
+        self.clean.clear();
         self.done = key;
         self.drop_records_after(key);
     }
@@ -541,6 +607,9 @@ impl Core {
 /// One undo step, for the coordinator to order across lanes.
 #[derive(Debug, Clone, Copy)]
 pub struct UndoStep(Undo);
+
+/// Events a lane runs between two publications of its clock (when it does not wait).
+const PUBLISH_EVERY: u32 = 16;
 
 /// How long a lane with nothing to run sleeps before it looks again (it is woken
 /// earlier by mail, a new horizon or the end of a pause).
@@ -585,12 +654,6 @@ pub fn run(board: Arc<Board>, lane: Arc<Lane>, me: usize) {
             core.apply_mail(lb);
         }
         let key = core.next_key();
-        lb.clock.store(key);
-        for v in core.part().strips.neighbours(me) {
-            if v != me {
-                board.wake_if_past(v, key);
-            }
-        }
         if core.since_trim >= 1024 || core.undo.len() >= MAX_UNDO {
             core.trim(&board);
         }
@@ -601,14 +664,27 @@ pub fn run(board: Arc<Board>, lane: Arc<Lane>, me: usize) {
             core.part().strips.is_edge(c.wrap(c.coords(key.slot).0))
         };
         let waiting = blocked || (edge && !core.safe(&board, key));
+        // The clock a lane publishes is a lower bound of its next key (which only mail
+        // lowers, and `apply_mail` lowers the clock with it), so it may lag: published
+        // every PUBLISH_EVERY events, and at once when the lane waits (a neighbour may be
+        // waiting for it in turn). Each publication takes the clock's cache line from a
+        // neighbour that reads it; at every event that was a miss per event.
+        core.since_publish += 1;
+        if (waiting || core.since_publish >= PUBLISH_EVERY) && key != lb.clock.load() {
+            core.since_publish = 0;
+            lb.clock.store(key);
+            for v in core.part().strips.neighbours(me) {
+                if v != me {
+                    board.wake_if_past(v, key);
+                }
+            }
+        }
         if waiting && !blocked {
             // Run what comes after the waiting edge event, far from it.
             core.hold(key);
             if let Some(next) = core.runnable_past_held(board.horizon.load()) {
-                if next.before(core.done) {
-                    core.undo_what_a_late_event_meets(next, &board);
-                }
-                core.run_event(next);
+                core.late(next, &board);
+                core.run_event(next, true);
                 core.stats.inner += 1;
                 core.stats.past_held += 1;
                 core.since_trim += 1;
@@ -668,10 +744,8 @@ pub fn run(board: Arc<Board>, lane: Arc<Lane>, me: usize) {
         }
         // Every held event goes back in the queue: the event may set their disks' entries.
         core.release_held();
-        if key.before(core.done) {
-            core.undo_what_a_late_event_meets(key, &board);
-        }
-        core.run_event(key);
+        core.late(key, &board);
+        core.run_event(key, false);
         if edge {
             core.stats.edge += 1;
         } else {
