@@ -124,7 +124,7 @@ pub struct RunArgs {
     /// log is byte for byte the one a single thread records. Where the grid is too
     /// narrow for P strips of 36 cells, fewer (a single thread below N ≈ 4·10³ at η = 0.1).
     /// Default: two threads from N = 10⁶ on a machine with two cores or more (measured
-    /// there: 1.1–1.25 times one thread's speed), one below.
+    /// there: 1.14–1.35 times one thread's speed), one below.
     #[arg(long, value_name = "P",
           value_parser = clap::value_parser!(u16).range(1..=255))]
     threads: Option<u16>,

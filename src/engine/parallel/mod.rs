@@ -65,8 +65,9 @@ use crate::engine::view::{Derived, StateView};
 use crate::engine::{Counters, Engine, Event, Scheduled, Stepper};
 use crate::physics::geometry::Vec2;
 
-/// Fewest disks from which two threads run faster than one (measured on two cores: ×0.70
-/// at N = 10⁵, ×1.20 at 10⁶ and ×1.15 at 3·10⁶ unrecorded; docs/performance.md).
+/// Fewest disks from which two threads run clearly faster than one (measured on two
+/// cores, 2026-12-24: ×0.96–1.12 at N = 10⁵, ×1.24–1.35 at 10⁶ and ×1.14–1.29 at 3·10⁶,
+/// recorded or not; docs/performance.md).
 pub const TWO_THREADS_FROM: u64 = 1_000_000;
 
 /// The threads a run of `n` disks uses unless told: two from [`TWO_THREADS_FROM`] disks
