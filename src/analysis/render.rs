@@ -346,6 +346,30 @@ fn picture_file(source: Source, k: usize, frames: bool) -> String {
     }
 }
 
+/// The movie frames in `dir` numbered `frames` or more (`frame_NNNNN.png`, as
+/// [`picture_file`] names them), in number order: left by an earlier render, they would
+/// join a movie made of this render's `frames` frames (`frame_%05d.png`).
+pub fn stale_frames(dir: &Path, frames: usize) -> Vec<PathBuf> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    let mut stale: Vec<(usize, PathBuf)> = entries
+        .filter_map(|e| e.ok())
+        .filter_map(|e| {
+            let name = e.file_name();
+            let digits = name
+                .to_str()?
+                .strip_prefix("frame_")?
+                .strip_suffix(".png")?;
+            let k: usize = (digits.len() == 5 && digits.bytes().all(|b| b.is_ascii_digit()))
+                .then(|| digits.parse().ok())??;
+            (k >= frames).then(|| (k, e.path()))
+        })
+        .collect();
+    stale.sort();
+    stale.into_iter().map(|(_, p)| p).collect()
+}
+
 /// `k` of `0..n` spread evenly, first and last included (all of them if n ≤ k).
 fn spread(n: usize, k: usize) -> Vec<usize> {
     if n <= k {
@@ -2446,6 +2470,31 @@ mod tests {
         let s = spread(101, 12);
         assert_eq!((s.len(), s[0], s[11]), (12, 0, 100));
         assert!(s.windows(2).all(|w| w[0] < w[1]));
+    }
+
+    #[test]
+    fn frames_past_this_render_s_are_found_and_nothing_else() {
+        let dir = std::env::temp_dir().join(format!("granlog-stale-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for name in [
+            "frame_00000.png",
+            "frame_00002.png",
+            "frame_00003.png",
+            "frame_00010.png",
+            "frame_3.png",
+            "frame_00004.svg",
+            "snapshot_0007.png",
+        ] {
+            std::fs::write(dir.join(name), b"").unwrap();
+        }
+        let names: Vec<String> = stale_frames(&dir, 3)
+            .iter()
+            .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(names, ["frame_00003.png", "frame_00010.png"]);
+        assert!(stale_frames(&dir, 11).is_empty());
+        assert!(stale_frames(&dir.join("missing"), 0).is_empty());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

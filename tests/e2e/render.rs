@@ -290,6 +290,26 @@ fn frames_are_numbered_in_time_order_and_of_one_size() {
     );
     assert_eq!(o.status.code(), Some(0), "{o:?}");
     assert_eq!(files_starting(&dir.join("all"), "frame_").len(), 5);
+    // A shorter movie into that directory would leave frames 3 and 4 in its sequence:
+    // refused before anything is drawn, the old frames untouched.
+    let before = std::fs::read(dir.join("all/frame_00004.png")).unwrap();
+    let shorter = [&args[..], &["--out", "all", "--frames", "--times", &times]].concat();
+    let o = granlog(&dir, &shorter);
+    assert_eq!(o.status.code(), Some(2), "{o:?}");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--out: all holds 2 frames from an earlier render (frame_00003.png and on)")
+            && err.lines().count() == 1,
+        "{err}"
+    );
+    assert_eq!(files_starting(&dir.join("all"), "frame_").len(), 5);
+    assert_eq!(
+        std::fs::read(dir.join("all/frame_00004.png")).unwrap(),
+        before
+    );
+    // The same number of frames again is no problem: they are replaced.
+    let o = granlog(&dir, &frames);
+    assert_eq!(o.status.code(), Some(0), "{o:?}");
 }
 
 #[test]

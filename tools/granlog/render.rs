@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use granlog::analysis::render::{plan_render, render_log, RenderOptions};
+use granlog::analysis::render::{plan_render, render_log, stale_frames, RenderOptions};
 use granlog::analysis::stats::{log_stats, StatsOptions};
 use granlog::run::progress::PassProgress;
 use granlog::{Error, Result};
@@ -28,7 +28,9 @@ then e.g. `ffmpeg -framerate 10 -i frames/frame_%05d.png -pix_fmt yuv420p movie.
 
 Marks without a snapshot and times past the end of the log are named in one warning line \
 on stderr each, and the rest is drawn; if nothing that was asked for is left, render \
-exits with status 2.")]
+exits with status 2. With --frames, a directory holding frames numbered past this \
+render's (an earlier, longer movie's) is refused before anything is drawn: they would \
+join the movie.")]
 pub struct RenderArgs {
     /// The log (or a sweep directory: its ensemble's pictures, as `granlog sweep render`).
     log: PathBuf,
@@ -91,6 +93,27 @@ pub fn render(args: RenderArgs) -> Result<Outcome> {
     let plan = plan_render(&stats, &options)?;
     for warning in &plan.warnings {
         let _ = writeln!(std::io::stderr(), "granlog: warning: {warning}");
+    }
+    if args.frames {
+        let stale = stale_frames(&args.out, plan.pictures.len());
+        if let Some(first) = stale.first() {
+            return Err(Error::argument(
+                "out",
+                format!(
+                    "{} holds {} frame{} from an earlier render ({}{}), which a movie of \
+                     frame_%05d.png would take in after this render's {} frame{}: remove {} \
+                     or render into another directory",
+                    args.out.display(),
+                    stale.len(),
+                    if stale.len() == 1 { "" } else { "s" },
+                    first.file_name().unwrap_or_default().to_string_lossy(),
+                    if stale.len() > 1 { " and on" } else { "" },
+                    plan.pictures.len(),
+                    if plan.pictures.len() == 1 { "" } else { "s" },
+                    if stale.len() == 1 { "it" } else { "them" },
+                ),
+            ));
+        }
     }
     let rendered = render_log(&args.log, &stats, &args.out, &plan, args.size)?;
     print_files(&rendered.files)
