@@ -61,17 +61,45 @@ impl CollapseWatch {
         if c - self.c0 < self.window {
             return false;
         }
+        let collapsed = Self::runs_away(config, c - self.c0, t - self.t0, temperature).is_some();
+        self.c0 = c;
+        self.t0 = t;
+        collapsed
+    }
+
+    /// At the end of a run stopped for another reason: whether the collisions since the
+    /// last window (at least a quarter of one) ran away from time as a collapse does — a
+    /// run stopped by its target in the middle of a collapse ([`Self::collapsed`] would
+    /// have seen it at the window's end) — told as a warning line.
+    fn under_way(&self, config: &Config, c: u64, t: f64, temperature: f64) -> Option<String> {
+        if (c - self.c0) * 4 < self.window {
+            return None;
+        }
+        let ratio = Self::runs_away(config, c - self.c0, t - self.t0, temperature)?;
+        Some(format!(
+            "an inelastic collapse was under way when the run stopped: its last {} collisions \
+             ({:.1} per disk) took {:.3e} of simulated time, {:.1e} of what the Enskog \
+             collision frequency gives for so many; a longer run would stop with \
+             inelastic_collapse (use the TC model, --tc, or a larger eps)",
+            c - self.c0,
+            2.0 * (c - self.c0) as f64 / config.n as f64,
+            t - self.t0,
+            ratio
+        ))
+    }
+
+    /// For `collisions` that took `elapsed` of simulated time at `temperature`: the ratio
+    /// of `elapsed` to what Enskog's frequency ν(T) gives, 2·collisions/(N ν), if it is
+    /// below [`COLLAPSE_FRACTION`].
+    fn runs_away(config: &Config, collisions: u64, elapsed: f64, temperature: f64) -> Option<f64> {
         let nu = crate::physics::theory::enskog_frequency(
             config.eta,
             config.sigma,
             config.mass,
             temperature,
         );
-        let expected = 2.0 * (c - self.c0) as f64 / (config.n as f64 * nu);
-        let collapsed = nu > 0.0 && (t - self.t0) < COLLAPSE_FRACTION * expected;
-        self.c0 = c;
-        self.t0 = t;
-        collapsed
+        let expected = 2.0 * collisions as f64 / (config.n as f64 * nu);
+        (nu > 0.0 && elapsed < COLLAPSE_FRACTION * expected).then(|| elapsed / expected)
     }
 }
 
@@ -348,6 +376,22 @@ fn run_engine<E: Stepper, O: Observer>(
             && checker.check(&engine, counters.collisions).is_err()
         {
             stop_reason = StopReason::CheckFailed;
+        }
+    }
+    if matches!(
+        stop_reason,
+        StopReason::CollisionsPerParticle
+            | StopReason::Time
+            | StopReason::TemperatureFloor
+            | StopReason::WallClock
+            | StopReason::Interrupted
+    ) && error.is_none()
+    {
+        let temperature = engine.kinetic_energy_running() / n as f64;
+        if let Some(message) =
+            collapse.under_way(config, counters.collisions, engine.now(), temperature)
+        {
+            observer.warning(engine.now(), &message);
         }
     }
     if error.is_none() {

@@ -644,3 +644,43 @@ fn resuming_a_log_that_is_not_finalized_says_from_which_snapshot() {
         "{said}"
     );
 }
+
+#[test]
+fn a_run_that_reaches_its_target_in_the_middle_of_a_collapse_says_so() {
+    // ε = 0.3 at η = 0.4: the gas collapses near t = 2.39, where the target of 200
+    // collisions per particle falls, before the next window of the collapse watch.
+    let dir = temp_dir("collapse-at-target");
+    let collapse = [
+        "--law", "constant", "--eps", "0.3", "--eta", "0.4", "--n", "2000",
+    ];
+    let o = granlog(
+        &[&["run", "--out", "c.mcap"][..], &collapse].concat(),
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let warned = |v: &serde_json::Value| {
+        v["notes"].as_array().unwrap().iter().any(|n| {
+            n["message"]
+                .as_str()
+                .unwrap()
+                .starts_with("an inelastic collapse was under way when the run stopped")
+        })
+    };
+    let v = info_json("c.mcap", &dir);
+    assert_eq!(v["end"]["stop_reason"], "collisions_per_particle");
+    assert!(warned(&v), "{v}");
+    assert!(
+        stderr(&o).contains("inelastic collapse was under way"),
+        "{}",
+        stderr(&o)
+    );
+    // A gas that cools without collapsing (ε = 0.9) is not warned about.
+    let o = granlog(
+        &[
+            "run", "-q", "--out", "g.mcap", "--law", "constant", "--eps", "0.9", "--eta", "0.4",
+        ],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(!warned(&info_json("g.mcap", &dir)));
+}
