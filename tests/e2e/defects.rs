@@ -653,10 +653,7 @@ fn a_run_that_reaches_its_target_in_the_middle_of_a_collapse_says_so() {
     let collapse = [
         "--law", "constant", "--eps", "0.3", "--eta", "0.4", "--n", "2000",
     ];
-    let o = granlog(
-        &[&["run", "--out", "c.mcap"][..], &collapse].concat(),
-        &dir,
-    );
+    let o = granlog(&[&["run", "--out", "c.mcap"][..], &collapse].concat(), &dir);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let warned = |v: &serde_json::Value| {
         v["notes"].as_array().unwrap().iter().any(|n| {
