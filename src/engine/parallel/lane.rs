@@ -667,10 +667,15 @@ pub fn run(board: Arc<Board>, lane: Arc<Lane>, me: usize) {
         // The clock a lane publishes is a lower bound of its next key (which only mail
         // lowers, and `apply_mail` lowers the clock with it), so it may lag: published
         // every PUBLISH_EVERY events, and at once when the lane waits (a neighbour may be
-        // waiting for it in turn). Each publication takes the clock's cache line from a
-        // neighbour that reads it; at every event that was a miss per event.
+        // waiting for it in turn) or when its next key is below it (an event that set up
+        // another at its own time, for a lower slot). Each publication takes the clock's
+        // cache line from a neighbour that reads it; at every event that was a miss per
+        // event.
         core.since_publish += 1;
-        if (waiting || core.since_publish >= PUBLISH_EVERY) && key != lb.clock.load() {
+        let published = lb.clock.load();
+        if (waiting || core.since_publish >= PUBLISH_EVERY || key.before(published))
+            && key != published
+        {
             core.since_publish = 0;
             lb.clock.store(key);
             for v in core.part().strips.neighbours(me) {

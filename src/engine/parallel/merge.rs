@@ -4,7 +4,8 @@
 //!
 //! It replaced a binary heap over all pending records, whose sifts copied a record
 //! (240 bytes) a dozen times on its way through: with P lanes a record is copied once in
-//! (or not at all, when a lane's whole batch is taken over) and read once out.
+//! (or not at all, when a lane's whole batch is taken over), moved up while it waits
+//! behind records already taken, and read once out.
 
 use crate::engine::parallel::board::{Key, Record};
 
@@ -43,6 +44,10 @@ impl Streams {
             st.head = 0;
             std::mem::swap(&mut st.recs, batch);
         } else {
+            // The records already taken go first, or a stream that never runs empty
+            // would keep every record of the run.
+            st.recs.drain(..st.head);
+            st.head = 0;
             st.recs.append(batch);
         }
         if !in_order {
@@ -158,6 +163,17 @@ mod tests {
         // Out of order (not expected of a lane): put in order all the same.
         s.take(0, &mut vec![rec(1.5, 0), rec(4.0, 0)]);
         assert_eq!(drain(&mut s), [(1.5, 0), (2.0, 0), (4.0, 0)]);
+    }
+
+    #[test]
+    fn a_stream_that_never_runs_empty_keeps_only_what_is_pending() {
+        let mut s = Streams::new(1);
+        s.take(0, &mut vec![rec(0.0, 0)]);
+        for k in 1..1000 {
+            s.take(0, &mut vec![rec(k as f64, 0)]);
+            assert_eq!(s.pop(0).unwrap().0.t, (k - 1) as f64);
+            assert!(s.lanes[0].recs.len() <= 2, "{}", s.lanes[0].recs.len());
+        }
     }
 
     #[test]
