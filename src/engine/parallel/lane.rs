@@ -664,13 +664,13 @@ pub fn run(board: Arc<Board>, lane: Arc<Lane>, me: usize) {
             core.part().strips.is_edge(c.wrap(c.coords(key.slot).0))
         };
         let waiting = blocked || (edge && !core.safe(&board, key));
-        // The clock a lane publishes is a lower bound of its next key (which only mail
-        // lowers, and `apply_mail` lowers the clock with it), so it may lag: published
-        // every PUBLISH_EVERY events, and at once when the lane waits (a neighbour may be
-        // waiting for it in turn) or when its next key is below it (an event that set up
-        // another at its own time, for a lower slot). Each publication takes the clock's
-        // cache line from a neighbour that reads it; at every event that was a miss per
-        // event.
+        // The clock a lane publishes is a lower bound of its next key, which rises as the
+        // lane runs but for mail (`apply_mail` lowers the clock with it) and an event that
+        // sets up another at its own time for a lower slot; so it may lag: published every
+        // PUBLISH_EVERY events, and at once when the lane waits (a neighbour may be
+        // waiting for it in turn) or its next key falls below it. Each publication takes
+        // the clock's cache line from a neighbour that reads it; at every event that was
+        // a miss per event.
         core.since_publish += 1;
         let published = lb.clock.load();
         if (waiting || core.since_publish >= PUBLISH_EVERY || key.before(published))
