@@ -75,22 +75,22 @@ impl CollapseWatch {
         if (c - self.c0) * 4 < self.window {
             return None;
         }
-        let ratio = Self::runs_away(config, c - self.c0, t - self.t0, temperature)?;
+        let expected = Self::runs_away(config, c - self.c0, t - self.t0, temperature)?;
         Some(format!(
-            "an inelastic collapse was under way when the run stopped: its last {} collisions \
-             ({:.1} per disk) took {:.3e} of simulated time, {:.1e} of what the Enskog \
-             collision frequency gives for so many; a longer run would stop with \
+            "an inelastic collapse was under way when the run stopped: at least its last {} \
+             collisions (2C/N = {:.1}) took {:.3e} of simulated time, where the Enskog \
+             collision frequency gives {:.3e}; a longer run would stop with \
              inelastic_collapse (use the TC model, --tc, or a larger eps)",
             c - self.c0,
             2.0 * (c - self.c0) as f64 / config.n as f64,
             t - self.t0,
-            ratio
+            expected
         ))
     }
 
-    /// For `collisions` that took `elapsed` of simulated time at `temperature`: the ratio
-    /// of `elapsed` to what Enskog's frequency ν(T) gives, 2·collisions/(N ν), if it is
-    /// below [`COLLAPSE_FRACTION`].
+    /// For `collisions` that took `elapsed` of simulated time at `temperature`: the time
+    /// Enskog's frequency ν(T) gives for them, 2·collisions/(N ν), if `elapsed` is below
+    /// [`COLLAPSE_FRACTION`] of it.
     fn runs_away(config: &Config, collisions: u64, elapsed: f64, temperature: f64) -> Option<f64> {
         let nu = crate::physics::theory::enskog_frequency(
             config.eta,
@@ -99,7 +99,7 @@ impl CollapseWatch {
             temperature,
         );
         let expected = 2.0 * collisions as f64 / (config.n as f64 * nu);
-        (nu > 0.0 && elapsed < COLLAPSE_FRACTION * expected).then(|| elapsed / expected)
+        (nu > 0.0 && elapsed < COLLAPSE_FRACTION * expected).then_some(expected)
     }
 }
 

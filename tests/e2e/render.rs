@@ -298,8 +298,9 @@ fn frames_are_numbered_in_time_order_and_of_one_size() {
     assert_eq!(o.status.code(), Some(2), "{o:?}");
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
-        err.contains("--out: all holds 2 frames from an earlier render (frame_00003.png and on)")
-            && err.lines().count() == 1,
+        err.contains(
+            "--out: all holds 2 frames of an earlier, longer movie (frame_00003.png and on)"
+        ) && err.lines().count() == 1,
         "{err}"
     );
     assert_eq!(files_starting(&dir.join("all"), "frame_").len(), 5);
@@ -374,4 +375,29 @@ fn a_closed_stdout_ends_the_list_of_files_quietly() {
         String::from_utf8_lossy(&o.stderr)
     );
     assert!(dir.join("fig/clustering.svg").exists());
+}
+
+#[test]
+fn pictures_of_a_cut_log_come_with_a_warning() {
+    // As `stats` flags its header, `render` says on stderr that the log is cut.
+    let dir = temp_dir("render-cut");
+    small_log(&dir);
+    let bytes = std::fs::read(dir.join("r.mcap")).unwrap();
+    std::fs::write(dir.join("cut.mcap"), &bytes[..bytes.len() / 2]).unwrap();
+    let o = granlog(
+        &dir,
+        &["render", "cut.mcap", "--out", "fig", "--size", "100"],
+    );
+    assert_eq!(o.status.code(), Some(0), "{o:?}");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("granlog: warning: cut.mcap is not complete (cut or damaged)"),
+        "{err}"
+    );
+    let o = granlog(
+        &dir,
+        &["render", "r.mcap", "--out", "whole", "--size", "100"],
+    );
+    assert_eq!(o.status.code(), Some(0), "{o:?}");
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("not complete"));
 }

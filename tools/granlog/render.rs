@@ -91,6 +91,13 @@ pub fn render(args: RenderArgs) -> Result<Outcome> {
         frames: args.frames,
     };
     let plan = plan_render(&stats, &options)?;
+    if !stats.complete {
+        let _ = writeln!(
+            std::io::stderr(),
+            "granlog: warning: {} is not complete (cut or damaged): pictures of what it holds",
+            args.log.display()
+        );
+    }
     for warning in &plan.warnings {
         let _ = writeln!(std::io::stderr(), "granlog: warning: {warning}");
     }
@@ -100,9 +107,9 @@ pub fn render(args: RenderArgs) -> Result<Outcome> {
             return Err(Error::argument(
                 "out",
                 format!(
-                    "{} holds {} frame{} from an earlier render ({}{}), which a movie of \
-                     frame_%05d.png would take in after this render's {} frame{}: remove {} \
-                     or render into another directory",
+                    "{} holds {} frame{} of an earlier, longer movie ({}{}) that would join \
+                     this one of {} frame{} (frame_%05d.png): remove {} or render into \
+                     another directory",
                     args.out.display(),
                     stale.len(),
                     if stale.len() == 1 { "" } else { "s" },
