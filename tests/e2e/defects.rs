@@ -671,6 +671,18 @@ fn a_run_that_reaches_its_target_in_the_middle_of_a_collapse_says_so() {
         "{}",
         stderr(&o)
     );
+    // `stats` says how the run ended and what it warned about.
+    let o = granlog(&["stats", "c.mcap"], &dir);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("\nrun: stopped by collisions_per_particle at t = "),
+        "{out}"
+    );
+    assert!(
+        out.contains(": an inelastic collapse was under way when the run stopped"),
+        "{out}"
+    );
     // A gas that cools without collapsing (ε = 0.9) is not warned about.
     let o = granlog(
         &[

@@ -159,6 +159,16 @@ pub fn render_stats(path: &Path, s: &Stats) -> String {
             ", step law g0 = {g0:.6}, alpha = {a:.6e}"
         ))
     );
+    if let Some((reason, t)) = s.end {
+        let reason = serde_json::to_value(reason)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+            .unwrap_or_default();
+        let _ = writeln!(o, "run: stopped by {reason} at t = {t}");
+    }
+    for (t, message) in &s.warnings {
+        let _ = writeln!(o, "run warned at t = {t}: {message}");
+    }
     let _ = writeln!(
         o,
         "\ntemperature (T from /energy; theory from the run's parameters)"

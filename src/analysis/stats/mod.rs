@@ -16,7 +16,7 @@ use crate::error::{Error, Result};
 use crate::log::{read_log, Flow, LogSummary, Snapshot, Topic};
 use crate::physics::restitution::Law;
 use crate::physics::theory;
-use crate::run::observer::EnergySample;
+use crate::run::observer::{EnergySample, StopReason};
 
 pub use clustering::{clustering, Clustering};
 pub use velocity::{velocity_stats, VelocityStats};
@@ -147,6 +147,10 @@ pub struct Stats {
     pub records: u64,
     /// Whether the log is complete.
     pub complete: bool,
+    /// How the run ended, if the log holds its end message: the stop reason and time.
+    pub end: Option<(StopReason, f64)>,
+    /// The run's warnings (`/log`, format 4 on), in order: time and message.
+    pub warnings: Vec<(f64, String)>,
 }
 
 /// Scaled impact speeds binned in [0, U_MAX).
@@ -506,6 +510,13 @@ pub fn log_stats(
         snapshot_cpp,
         records,
         complete: summary.complete(),
+        end: summary.end.as_ref().map(|e| (e.stop_reason, e.t)),
+        warnings: summary
+            .notes
+            .iter()
+            .filter(|(_, level, _)| *level >= 3)
+            .map(|(t, _, m)| (*t, m.clone()))
+            .collect(),
         config,
     })
 }
