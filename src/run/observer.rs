@@ -58,6 +58,14 @@ pub enum StopReason {
     Recovered,
 }
 
+impl std::fmt::Display for StopReason {
+    /// Its name in the log (`collisions_per_particle`, ...).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let name = serde_json::to_value(self).map_err(|_| std::fmt::Error)?;
+        f.write_str(name.as_str().ok_or(std::fmt::Error)?)
+    }
+}
+
 /// The end of a run.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RunEnd {
@@ -180,5 +188,22 @@ impl<T: Observer + ?Sized> Observer for &mut T {
     }
     fn warning(&mut self, t: f64, message: &str) {
         (**self).warning(t, message)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::StopReason;
+
+    #[test]
+    fn a_stop_reason_displays_as_its_name_in_the_log() {
+        for r in [
+            StopReason::CollisionsPerParticle,
+            StopReason::InelasticCollapse,
+        ] {
+            let json = serde_json::to_string(&r).unwrap();
+            assert_eq!(format!("\"{r}\""), json);
+        }
+        assert_eq!(StopReason::WallClock.to_string(), "wall_clock");
     }
 }

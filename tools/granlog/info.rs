@@ -42,12 +42,7 @@ pub fn info(args: InfoArgs) -> Result<Outcome> {
 
 fn status(s: &LogSummary) -> String {
     match (&s.damage, s.finalized, &s.end) {
-        (None, true, Some(end)) => format!(
-            "complete (finalized; run ended: {})",
-            serde_json::to_string(&end.stop_reason)
-                .unwrap()
-                .trim_matches('"')
-        ),
+        (None, true, Some(end)) => format!("complete (finalized; run ended: {})", end.stop_reason),
         (None, true, None) => "finalized, but the run's end message is missing".into(),
         (Some(d), true, _) => format!("DAMAGED: read up to the damage ({d})"),
         (Some(d), false, _) => format!("NOT FINALIZED: read up to the damage ({d})"),

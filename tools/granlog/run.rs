@@ -656,12 +656,7 @@ impl Done<'_> {
         );
         s += &format!(
             "stopped: {} at t = {:.6}; final T = {:.6e}; energy dissipated {:.6e}\n",
-            serde_json::to_string(&end.stop_reason)
-                .unwrap()
-                .trim_matches('"'),
-            end.t,
-            end.temperature,
-            end.dissipated,
+            end.stop_reason, end.t, end.temperature, end.dissipated,
         );
         if let Some(path) = self.log {
             let size = self.log_bytes().unwrap_or(0);

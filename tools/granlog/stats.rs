@@ -160,10 +160,6 @@ pub fn render_stats(path: &Path, s: &Stats) -> String {
         ))
     );
     if let Some((reason, t)) = s.end {
-        let reason = serde_json::to_value(reason)
-            .ok()
-            .and_then(|v| v.as_str().map(str::to_string))
-            .unwrap_or_default();
         let _ = writeln!(o, "run: stopped by {reason} at t = {t}");
     }
     for (t, message) in &s.warnings {
