@@ -568,3 +568,19 @@ fn very_fast_and_very_slow_gases_run_and_verify() {
         assert_eq!(o.status.code(), Some(0), "{t0}: {}", stderr(&o));
     }
 }
+
+#[test]
+fn no_command_prints_the_help_and_is_a_usage_error() {
+    let dir = temp_dir("no-command");
+    for args in [&[][..], &["sweep"][..]] {
+        let o = granlog(args, &dir);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        let err = stderr(&o);
+        assert!(err.contains("Usage: granlog"), "{args:?}: {err}");
+        assert!(o.stdout.is_empty(), "{args:?}: help on stdout");
+    }
+    // Asked for, the help is a success, on stdout.
+    let o = granlog(&["--help"], &dir);
+    assert_eq!(o.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("Usage: granlog"));
+}

@@ -90,12 +90,15 @@ fn main() -> ExitCode {
         Ok(cli) => cli,
         Err(e) => {
             use clap::error::ErrorKind::*;
-            if matches!(
-                e.kind(),
-                DisplayHelp | DisplayVersion | DisplayHelpOnMissingArgumentOrSubcommand
-            ) {
+            if matches!(e.kind(), DisplayHelp | DisplayVersion) {
                 let _ = e.print();
                 return ExitCode::SUCCESS;
+            }
+            // `granlog` (or `granlog sweep`) alone: the help, on stderr, as a usage error
+            // (a script that forgot its command must not read as a success).
+            if e.kind() == DisplayHelpOnMissingArgumentOrSubcommand {
+                let _ = e.print();
+                return ExitCode::from(2);
             }
             say(&format!("granlog: {}", one_line(&e.render().to_string())));
             return ExitCode::from(2);
