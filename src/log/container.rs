@@ -35,6 +35,32 @@ mod op {
     pub const METADATA_INDEX: u8 = 0x0D;
     pub const SUMMARY_OFFSET: u8 = 0x0E;
     pub const DATA_END: u8 = 0x0F;
+
+    /// The specification's name of the record with `opcode`, for messages (a reader of
+    /// a damage line should not need the opcode table).
+    pub fn name(opcode: u8) -> String {
+        let known = [
+            "header",
+            "footer",
+            "schema",
+            "channel",
+            "message",
+            "chunk",
+            "message index",
+            "chunk index",
+            "attachment",
+            "attachment index",
+            "statistics",
+            "metadata",
+            "metadata index",
+            "summary offset",
+            "data end",
+        ];
+        match opcode {
+            1..=15 => format!("{} record", known[opcode as usize - 1]),
+            _ => format!("record of unknown opcode 0x{opcode:02x}"),
+        }
+    }
 }
 
 /// One record of interest, borrowed from the reader's buffers.
@@ -337,14 +363,15 @@ impl Pass {
             // killed while it filled one leaves the placeholder.
             if len == u64::MAX && opcode == op::CHUNK {
                 return Err(Stop::Damage(format!(
-                    "the chunk at byte {at} was never closed (the writer stopped while it \
-                     filled it; {left} bytes after its start)"
+                    "the chunk at byte {at} was never closed: the writer stopped while it \
+                     filled it, {left} bytes after its start"
                 )));
             }
             if len > left {
                 return Err(Stop::Damage(format!(
-                    "the record at byte {at} (opcode 0x{opcode:02x}) claims {len} bytes, \
-                     the file has {left} after it"
+                    "the {} at byte {at} claims {len} bytes, but the file has only {left} \
+                     after it: the file was cut short, or the length is damaged",
+                    op::name(opcode)
                 )));
             }
             if self.section == Section::Start && opcode != op::HEADER {
@@ -379,7 +406,7 @@ impl Pass {
             }
             let mut body = std::mem::take(&mut self.body);
             body.resize(len as usize, 0);
-            let filled = r.fill(&mut body, &format!("the record (opcode 0x{opcode:02x})"));
+            let filled = r.fill(&mut body, &format!("the {}", op::name(opcode)));
             let outcome = filled
                 .map_err(Stop::Damage)
                 .and_then(|()| self.record(opcode, &body, at, on));
@@ -471,7 +498,8 @@ impl Pass {
             (0x80..=0xff, _) => Ok(()), // private records: not ours to read
             (op::DATA_END, _) => Err(place("a second DataEnd".into())),
             (opcode, section) => Err(place(format!(
-                "opcode 0x{opcode:02x} where it does not belong ({section:?} section)"
+                "a {} where it does not belong ({section:?} section)",
+                op::name(opcode)
             ))),
         }
     }
@@ -587,7 +615,8 @@ fn inner_records<E>(
             op::SCHEMA | op::CHANNEL | op::MESSAGE => item(opcode, &mut Body::new(body), on)?,
             other => {
                 return Err(Stop::Damage(format!(
-                    "opcode 0x{other:02x} inside it, at offset {at}"
+                    "a {} inside it, at offset {at}",
+                    op::name(other)
                 )))
             }
         }
@@ -638,8 +667,9 @@ fn item<E>(
     };
     if b.at != b.data.len() {
         return Err(Stop::Damage(format!(
-            "{} bytes left over in a record (opcode 0x{opcode:02x})",
-            b.data.len() - b.at
+            "{} bytes left over in a {}",
+            b.data.len() - b.at,
+            op::name(opcode)
         )));
     }
     emit(on, item)
@@ -872,6 +902,15 @@ impl ChunkReader {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn damage_lines_name_records_as_the_specification_does() {
+        assert_eq!(op::name(op::HEADER), "header record");
+        assert_eq!(op::name(op::CHUNK), "chunk record");
+        assert_eq!(op::name(op::DATA_END), "data end record");
+        assert_eq!(op::name(0x42), "record of unknown opcode 0x42");
+        assert_eq!(op::name(0), "record of unknown opcode 0x00");
+    }
 
     fn write_small(path: &std::path::Path) -> Vec<u8> {
         let mut w = mcap::WriteOptions::new()

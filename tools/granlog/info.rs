@@ -44,8 +44,8 @@ fn status(s: &LogSummary) -> String {
     match (&s.damage, s.finalized, &s.end) {
         (None, true, Some(end)) => format!("complete (finalized; run ended: {})", end.stop_reason),
         (None, true, None) => "finalized, but the run's end message is missing".into(),
-        (Some(d), true, _) => format!("DAMAGED: read up to the damage ({d})"),
-        (Some(d), false, _) => format!("NOT FINALIZED: read up to the damage ({d})"),
+        (Some(d), true, _) => format!("DAMAGED: read up to the damage; {d}"),
+        (Some(d), false, _) => format!("NOT FINALIZED: read up to the damage; {d}"),
         (None, false, _) => "NOT FINALIZED: no footer".into(),
     }
 }

@@ -150,7 +150,7 @@ def main(path):
     problems = []
     end = run.get("end")
     if damage is not None:
-        print(f"  NOT COMPLETE: read up to the damage ({damage})")
+        print(f"  NOT COMPLETE: read up to the damage; {damage}")
     elif end is None:
         print("  NOT COMPLETE: no /run end message (the run did not finish)")
     elif config["record"].get("collisions") == "off":
