@@ -112,19 +112,27 @@ fn verify(args: &ReplayArgs) -> Result<Outcome> {
             Ok(Outcome::Failed)
         }
         None => {
+            // The snapshots as `info` counts them, the initial one included: it is the
+            // replay's start, drawn again from the seed when this version recorded it.
+            let snapshots = if v.initial_state_regenerated {
+                format!(
+                    "{} (the initial one drawn again from the seed)",
+                    crate::plural(v.snapshots, "snapshot")
+                )
+            } else {
+                format!(
+                    "{} after the initial one (the replay's start)",
+                    crate::plural(v.snapshots.saturating_sub(1), "snapshot")
+                )
+            };
             crate::outln!(
-                "verified: {} collision records replayed; {} and {} reproduced bit for bit",
+                "verified: {} collision records replayed; {snapshots} and {} reproduced bit \
+                 for bit",
                 v.records,
-                crate::plural(v.snapshots.saturating_sub(1), "snapshot"),
                 crate::plural(v.samples, "energy sample")
             );
             crate::outln!(
-                "  and{} the sample times and snapshot marks recomputed from the config{}",
-                if v.initial_state_regenerated {
-                    " the initial state drawn again from the seed,"
-                } else {
-                    ""
-                },
+                "  and the sample times and snapshot marks recomputed from the config{}",
                 if v.summary.end.is_some() {
                     ", the end message and the file's own counts"
                 } else {
