@@ -104,9 +104,9 @@ impl Output {
             return Err(Error::argument(
                 "out",
                 format!(
-                    "{} holds {left} bytes a run that did not finish left behind: recover \
-                     them (granlog recover {} NEW.mcap) or remove the file, or pass --force \
-                     to overwrite it",
+                    "{} is what an unfinished run left behind ({left} bytes): recover it \
+                     with `granlog recover {} NEW.mcap`, remove it, or pass --force to \
+                     overwrite it",
                     partial.display(),
                     partial.display()
                 ),
@@ -262,7 +262,7 @@ mod tests {
         let e = Output::create(&p, false, OnFailure::Keep)
             .unwrap_err()
             .to_string();
-        assert!(e.contains("did not finish"), "{e}");
+        assert!(e.contains("an unfinished run left behind"), "{e}");
         let out = Output::create(&p, true, OnFailure::Keep).unwrap();
         std::io::Write::write_all(&mut out.file(), b"new").unwrap();
         out.commit().unwrap();
