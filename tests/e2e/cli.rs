@@ -544,6 +544,26 @@ fn disks_at_rest_end_the_run_at_once() {
     assert_eq!(v["complete"], true);
     assert_eq!(v["end"]["stop_reason"], "no_events");
     assert_eq!(v["collisions"], 0);
+    // Its statistics say what is undefined instead of printing NaN, inf, or an a2 of -1
+    // for velocities that are all zero.
+    let o = granlog(&["stats", "rest.mcap"], &dir);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    for bad in ["NaN", "inf", "-1.0000"] {
+        assert!(!text.contains(bad), "{bad} in\n{text}");
+    }
+    assert!(
+        text.contains("impact speeds: no collision records"),
+        "{text}"
+    );
+    // Nor does the run's summary give bytes per collision for no collisions.
+    let o = granlog(
+        &["run", "--out", "rest2.mcap", "--t0", "0", "--n", "200"],
+        &dir,
+    );
+    let summary = stderr(&o) + &String::from_utf8_lossy(&o.stdout);
+    assert!(!summary.contains("per collision"), "{summary}");
+    assert!(summary.contains("1 snapshot,"), "{summary}");
 }
 
 #[test]

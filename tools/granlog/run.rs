@@ -660,13 +660,17 @@ impl Done<'_> {
         );
         if let Some(path) = self.log {
             let size = self.log_bytes().unwrap_or(0);
+            // Per collision only where there are collisions (a gas at rest has none).
+            let per = match self.collisions() {
+                0 => String::new(),
+                c => format!(", {:.2} bytes per collision", size as f64 / c as f64),
+            };
             s += &format!(
-                "log {}: {}, {:.2} bytes per collision, {} snapshots, {} energy samples\n",
+                "log {}: {}{per}, {}, {}\n",
                 path.display(),
                 render_bytes(size),
-                size as f64 / (self.collisions().max(1)) as f64,
-                end.snapshots,
-                end.samples,
+                crate::plural(end.snapshots, "snapshot"),
+                crate::plural(end.samples, "energy sample"),
             );
         }
         if let Some(checks) = &end.checks {

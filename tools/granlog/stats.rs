@@ -225,7 +225,9 @@ pub fn render_stats(path: &Path, s: &Stats) -> String {
                 b.pressure_ratio
             );
         }
-        if let Some(imp) = &s.impact_speeds {
+        if s.records == 0 {
+            let _ = writeln!(o, "\nimpact speeds: no collision records");
+        } else if let Some(imp) = &s.impact_speeds {
             let mean: f64 = imp
                 .u
                 .iter()
@@ -273,8 +275,17 @@ pub fn render_stats(path: &Path, s: &Stats) -> String {
             sn.t,
             sn.cpp,
             v.temperature,
-            format!("{:+.4} ± {:.4}", v.a2, v.a2_error),
-            format!("{:.3e} [{:.3e}]", v.tail_c2.0, v.tail_c2.1),
+            // c = v/v_T is undefined for disks at rest (T = 0).
+            if v.temperature > 0.0 {
+                format!("{:+.4} ± {:.4}", v.a2, v.a2_error)
+            } else {
+                "-".into()
+            },
+            if v.temperature > 0.0 {
+                format!("{:.3e} [{:.3e}]", v.tail_c2.0, v.tail_c2.1)
+            } else {
+                "-".into()
+            },
             v.step_interval
                 .map_or("-".into(), |(a, b)| format!("{a:.3e} [{b:.3e}]")),
             var_at(4.0),

@@ -404,8 +404,9 @@ pub fn log_stats(
     };
     let haff_rate = eps_for_haff
         .map(|e| theory::haff_rate(e, config.eta, config.sigma, config.mass, config.t0));
+    // The step law's constants scale with √T0: none for a gas at rest (T0 = 0).
     let step_law = match config.restitution {
-        Law::Step { eps_star, g_star } => Some(theory::step_law_constants(
+        Law::Step { eps_star, g_star } if config.t0 > 0.0 => Some(theory::step_law_constants(
             eps_star,
             g_star,
             config.eta,
