@@ -337,4 +337,57 @@ fn the_csv_metadata_overwrites_no_file_without_force() {
         &dir,
     );
     assert_refused(&o, "another extension");
+    // Table and metadata both there (an earlier export): both named.
+    let o = export(&[]);
+    assert_refused(&o, "state.csv and state.json");
+    assert!(
+        stderr(&o).contains("--force overwrites them"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn an_export_of_a_cut_log_says_so_and_gives_what_it_holds() {
+    let dir = temp_dir("export-cut");
+    ok(
+        &dir,
+        &[
+            "run",
+            "--n",
+            "600",
+            "--until-cpp",
+            "20",
+            "--snapshot-every-cpp",
+            "4",
+            "--out",
+            "a.mcap",
+            "-q",
+        ],
+    );
+    let bytes = std::fs::read(dir.join("a.mcap")).unwrap();
+    std::fs::write(dir.join("cut.mcap"), &bytes[..bytes.len() * 7 / 10]).unwrap();
+    let o = granlog(
+        &["export", "cut.mcap", "--format", "xyz", "--out", "cut.xyz"],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("granlog: warning: cut.mcap is not finalized"),
+        "{}",
+        stderr(&o)
+    );
+    let frames = std::fs::read_to_string(dir.join("cut.xyz"))
+        .unwrap()
+        .lines()
+        .count()
+        / 602;
+    assert!((1..6).contains(&frames), "{frames} frames from the cut log");
+    // The whole log exports without a word on stderr.
+    let o = granlog(
+        &["export", "a.mcap", "--format", "xyz", "--out", "a.xyz"],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(0));
+    assert!(stderr(&o).is_empty(), "{}", stderr(&o));
 }

@@ -92,14 +92,30 @@ pub fn export(args: ExportArgs) -> Result<Outcome> {
             ));
         }
         if !args.force && side.exists() {
+            // Both named when both are there: refused for one, the other would be next.
+            let what = if args.out.exists() {
+                format!(
+                    "{} and {} (the CSV's metadata goes there) exist",
+                    args.out.display(),
+                    side.display()
+                )
+            } else {
+                format!("{} exists (the CSV's metadata goes there)", side.display())
+            };
             return Err(Error::argument(
                 "out",
-                format!(
-                    "{} exists (the CSV's metadata goes there): --force overwrites it",
-                    side.display()
-                ),
+                format!("{what}: --force overwrites them"),
             ));
         }
+    }
+    // A log without its summary (cut, damaged, or still being written) exports what it
+    // holds, and says so, as stats and render do.
+    if granlog::log::index::LogIndex::open(&args.log)?.is_none() {
+        crate::say(&format!(
+            "granlog: warning: {} is not finalized (cut, damaged, or still being written): \
+             exporting what it holds",
+            args.log.display()
+        ));
     }
     let output = Output::create(&args.out, args.force, OnFailure::Remove)?;
     let io = |output: &Output| {
