@@ -245,8 +245,24 @@ fn without_threads_a_million_disks_use_two_and_fewer_one() {
         vec!["run", "-q", "--n", n, "--until-cpp", "0.01", "--no-record"]
     }
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let big = lanes_used(&run("1000000"), &dir);
-    assert_eq!(big, if cores >= 2 { 2 } else { 0 });
+    // Two, unless other programs keep a core busy (the other tests of this suite, say):
+    // then one, and a note says so.
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_granlog"))
+        .args(run("1000000"))
+        .current_dir(&dir)
+        .env("GRANLOG_LANE_STATS", "1")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    let big = err.lines().filter(|l| l.starts_with("lane ")).count();
+    let noted = err.contains("granlog: note: other programs keep");
+    assert_eq!(big, if cores >= 2 && !noted { 2 } else { 0 }, "{err}");
+    if noted {
+        assert!(
+            err.contains("running on 1 thread (--threads P to choose"),
+            "{err}"
+        );
+    }
     assert_eq!(lanes_used(&run("200000"), &dir), 0);
     let mut told = run("1000000");
     told.extend(["--threads", "1"]);

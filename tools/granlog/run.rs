@@ -123,8 +123,9 @@ pub struct RunArgs {
     /// Run the events on P threads: the box is cut into P strips, one thread each. The
     /// log is byte for byte the one a single thread records. Where the grid is too
     /// narrow for P strips of 36 cells, fewer (a single thread below N ≈ 4·10³ at η = 0.1).
-    /// Default: two threads from N = 10⁶ on a machine with two cores or more (measured
-    /// there: 1.14–1.35 times one thread's speed), one below.
+    /// Default: two threads from N = 10⁶ on a machine with two cores or more that other
+    /// programs leave free (measured there: 1.14–1.35 times one thread's speed), one
+    /// below or when another program keeps a core busy (a note says so).
     #[arg(long, value_name = "P",
           value_parser = clap::value_parser!(u16).range(1..=255))]
     threads: Option<u16>,
@@ -329,6 +330,30 @@ fn memory_available() -> Option<u64> {
     Some(kb * 1024)
 }
 
+/// How many cores other programs keep busy (Linux: the busy share of all cores over a
+/// short look at /proc/stat, this process idle meanwhile), if known.
+fn cores_busy_elsewhere(cores: usize) -> Option<f64> {
+    let read = || -> Option<(u64, u64)> {
+        let stat = std::fs::read_to_string("/proc/stat").ok()?;
+        let line = stat.lines().find(|l| l.starts_with("cpu "))?;
+        let v: Vec<u64> = line
+            .split_whitespace()
+            .skip(1)
+            .filter_map(|x| x.parse().ok())
+            .collect();
+        // user nice system idle iowait irq softirq steal (guest time is within user).
+        let total: u64 = v.iter().take(8).sum();
+        let idle = v.get(3)? + v.get(4).copied().unwrap_or(0);
+        Some((total, idle))
+    };
+    let (t0, i0) = read()?;
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    let (t1, i1) = read()?;
+    let total = t1.checked_sub(t0).filter(|&d| d > 0)?;
+    let idle = i1.saturating_sub(i0).min(total);
+    Some((total - idle) as f64 / total as f64 * cores as f64)
+}
+
 pub fn run(args: RunArgs) -> Result<Outcome> {
     let config = build_config(&args)?;
     if args.print_config {
@@ -421,10 +446,34 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
         }
     };
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let asked = args.threads.map_or_else(
-        || granlog::engine::parallel::default_threads(config.n, cores),
-        usize::from,
-    );
+    // The default counts the cores other programs leave free: on a machine with a core
+    // kept busy, two threads run slower than one (measured ×0.6 beside a compiler).
+    let asked = match args.threads {
+        Some(p) => usize::from(p),
+        None => {
+            let p = granlog::engine::parallel::default_threads(config.n, cores);
+            let busy = if p > 1 {
+                cores_busy_elsewhere(cores)
+            } else {
+                None
+            };
+            match busy {
+                Some(b)
+                    if granlog::engine::parallel::default_threads_beside(config.n, cores, b)
+                        < p =>
+                {
+                    let p = granlog::engine::parallel::default_threads_beside(config.n, cores, b);
+                    crate::say(&format!(
+                        "granlog: note: other programs keep {b:.1} of the {cores} cores busy: \
+                         running on {} (--threads P to choose; the log is the same)",
+                        crate::plural(p as u64, "thread")
+                    ));
+                    p
+                }
+                _ => p,
+            }
+        }
+    };
     let sim = sim.with_threads(asked);
     let threads = sim.threads();
     // Said only to a user who asked: the default asks for two where the grid has room.

@@ -80,6 +80,15 @@ pub fn default_threads(n: u64, cores: usize) -> usize {
     }
 }
 
+/// [`default_threads`] on a machine where other programs keep `busy` cores busy (a
+/// measured share, e.g. 0.9): the cores they leave free count, half a core or more of
+/// theirs taking a whole one (beside a compiler on one of two cores, two threads ran
+/// at 0.6 times one thread's speed).
+pub fn default_threads_beside(n: u64, cores: usize, busy: f64) -> usize {
+    let taken = (busy.max(0.0) + 0.5).floor() as usize;
+    default_threads(n, cores.saturating_sub(taken).max(1))
+}
+
 /// The serial engine's events on several threads (see the module doc).
 #[derive(Debug)]
 pub struct ParallelEngine {
@@ -565,5 +574,19 @@ mod tests {
         assert_eq!(default_threads(1_000_000, 2), 2);
         assert_eq!(default_threads(10_000_000, 64), 2);
         assert_eq!(default_threads(10_000_000, 1), 1);
+    }
+
+    #[test]
+    fn a_core_kept_busy_elsewhere_leaves_one_thread() {
+        let n = 3_000_000;
+        assert_eq!(default_threads_beside(n, 2, 0.0), 2);
+        assert_eq!(default_threads_beside(n, 2, 0.3), 2);
+        assert_eq!(default_threads_beside(n, 2, 0.5), 1);
+        assert_eq!(default_threads_beside(n, 2, 1.0), 1);
+        assert_eq!(default_threads_beside(n, 2, 2.0), 1);
+        assert_eq!(default_threads_beside(n, 8, 5.0), 2);
+        assert_eq!(default_threads_beside(n, 8, 7.0), 1);
+        assert_eq!(default_threads_beside(n, 2, -1.0), 2);
+        assert_eq!(default_threads_beside(100_000, 8, 0.0), 1);
     }
 }
