@@ -156,6 +156,37 @@ pub struct DiffReport {
     pub differing_snapshots: (u64, Option<String>),
     /// Messages whose log or publish times differ, and the first one's description.
     pub differing_times: (u64, Option<String>),
+    /// Set when the logs begin at different collisions (one continues the other's run:
+    /// resumed from a snapshot): records were then paired by run index, energy samples
+    /// by time and snapshots by index, over what both hold.
+    pub continuation: Option<Continuation>,
+}
+
+/// How two logs that begin at different collisions were paired.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Continuation {
+    /// The run index of each log's first collision record (that of the snapshot a
+    /// resumed run took over from; 0 for a new run).
+    pub starts: (u64, u64),
+    /// Collision records compared: those of the run indices both logs hold.
+    pub compared: u64,
+    /// Energy samples paired (the same time in both).
+    pub paired_samples: u64,
+    /// Energy samples with no sample at the same time in the other log: A's, B's.
+    pub unpaired_samples: (u64, u64),
+    /// Snapshots paired (the same index in both).
+    pub paired_snapshots: u64,
+    /// Snapshots with no snapshot of the same index in the other log: A's, B's.
+    pub unpaired_snapshots: (u64, u64),
+}
+
+/// The run index of the first collision record of the log whose start message is
+/// `start`: that of the snapshot it was resumed from, else 0.
+fn first_collision(start: &Value) -> u64 {
+    start
+        .pointer("/derived/resumed_from/collisions")
+        .and_then(Value::as_u64)
+        .unwrap_or(0)
 }
 
 impl DiffReport {
@@ -344,6 +375,9 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
     let bad_a = |m: String| Error::bad_log(a, m);
     let mut run_keys: BTreeSet<String> = BTreeSet::new();
     let (mut side_a, mut side_b) = (Side::default(), Side::default());
+    // A's next sample and snapshot, read ahead while pairing a continuation.
+    let mut held_sample: Option<(Owned, EnergySample)> = None;
+    let mut held_snapshot: Option<(Owned, Snapshot)> = None;
     let summary_b = read_log(b, |msg| {
         let bad_b = |m: String| Error::bad_log(b, m);
         let times_b = (msg.log_time, msg.publish_time);
@@ -352,16 +386,27 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                 let vb = msg.run().map_err(bad_b)?;
                 side_b.run(&vb);
                 if let Some(ma) = pending.next(&rx, Topic::Run) {
-                    compare_times(
-                        &mut report,
-                        options,
-                        &|| "/run message".into(),
-                        (ma.log_time, ma.publish_time),
-                        times_b,
-                    );
                     let va: Value =
                         serde_json::from_slice(&ma.data).map_err(|e| bad_a(e.to_string()))?;
                     side_a.run(&va);
+                    let start = |v: &Value| v.get("type").and_then(Value::as_str) == Some("start");
+                    let starts = (first_collision(&va), first_collision(&vb));
+                    if start(&va) && start(&vb) && starts.0 != starts.1 {
+                        report.continuation = Some(Continuation {
+                            starts,
+                            ..Continuation::default()
+                        });
+                    } else {
+                        // (The start messages of a continuation are stamped with each
+                        // run's own start time.)
+                        compare_times(
+                            &mut report,
+                            options,
+                            &|| "/run message".into(),
+                            (ma.log_time, ma.publish_time),
+                            times_b,
+                        );
+                    }
                     // Keys under the message's type: start.config.seed, end.t, …
                     let kind = |v: &Value| {
                         v.get("type")
@@ -393,22 +438,42 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                 side_b.resolve(&mut bb).map_err(bad_b)?;
                 for k in 0..bb.len() {
                     let rb = bb.get(k);
-                    let index = b_records;
+                    let mut index = b_records;
                     b_records += 1;
-                    // The next record of A.
-                    while !a_done && ra.at >= ra.batch.len() {
-                        match pending.next(&rx, Topic::Collisions) {
-                            Some(m) => {
-                                ra.batch = CollisionBatch::decode(&m.data).map_err(bad_a)?;
-                                side_a.resolve(&mut ra.batch).map_err(bad_a)?;
-                                ra.at = 0;
-                                ra.times = (m.log_time, m.publish_time);
+                    // The next record of A (of B's run index, when the logs begin at
+                    // different collisions: A's earlier ones are passed over).
+                    let run_index = bb.first_index + k as u64;
+                    loop {
+                        while !a_done && ra.at >= ra.batch.len() {
+                            match pending.next(&rx, Topic::Collisions) {
+                                Some(m) => {
+                                    ra.batch = CollisionBatch::decode(&m.data).map_err(bad_a)?;
+                                    side_a.resolve(&mut ra.batch).map_err(bad_a)?;
+                                    ra.at = 0;
+                                    ra.times = (m.log_time, m.publish_time);
+                                }
+                                None => a_done = true,
                             }
-                            None => a_done = true,
                         }
+                        if a_done
+                            || report.continuation.is_none()
+                            || ra.batch.first_index + ra.at as u64 >= run_index
+                        {
+                            break;
+                        }
+                        ra.at += 1;
+                        a_records += 1;
                     }
                     if a_done {
                         continue;
+                    }
+                    if let Some(c) = report.continuation.as_mut() {
+                        if ra.batch.first_index + ra.at as u64 != run_index {
+                            // B's record is past A's start: only B holds it.
+                            continue;
+                        }
+                        c.compared += 1;
+                        index = run_index;
                     }
                     let rec_a = ra.batch.get(ra.at);
                     ra.at += 1;
@@ -466,9 +531,48 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
             }
             Topic::Energy => {
                 let sb = msg.energy().map_err(bad_b)?;
-                if let Some(ma) = pending.next(&rx, Topic::Energy) {
+                let mut paired = None;
+                if let Some(c) = report.continuation.as_mut() {
+                    // Paired by time: A's samples before B's pass unpaired.
+                    loop {
+                        let next = match held_sample.take() {
+                            Some(x) => Some(x),
+                            None => match pending.next(&rx, Topic::Energy) {
+                                Some(m) => {
+                                    let s: EnergySample = serde_json::from_slice(&m.data)
+                                        .map_err(|e| bad_a(e.to_string()))?;
+                                    Some((m, s))
+                                }
+                                None => None,
+                            },
+                        };
+                        match next {
+                            Some((m, sa)) if sa.t < sb.t => {
+                                drop(m);
+                                c.unpaired_samples.0 += 1;
+                            }
+                            Some((m, sa)) if sa.t > sb.t => {
+                                held_sample = Some((m, sa));
+                                c.unpaired_samples.1 += 1;
+                                break;
+                            }
+                            Some(x) => {
+                                c.paired_samples += 1;
+                                paired = Some(x);
+                                break;
+                            }
+                            None => {
+                                c.unpaired_samples.1 += 1;
+                                break;
+                            }
+                        }
+                    }
+                } else if let Some(ma) = pending.next(&rx, Topic::Energy) {
                     let sa: EnergySample =
                         serde_json::from_slice(&ma.data).map_err(|e| bad_a(e.to_string()))?;
+                    paired = Some((ma, sa));
+                }
+                if let Some((ma, sa)) = paired {
                     compare_times(
                         &mut report,
                         options,
@@ -476,7 +580,19 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                         (ma.log_time, ma.publish_time),
                         times_b,
                     );
-                    if let Some(what) = sample_difference(&sa, &sb, options) {
+                    // A sample's event count counts from its own run's start (a resumed
+                    // run's from the resume): no part of a continuation's comparison.
+                    let sample_options;
+                    let o = match report.continuation {
+                        Some(_) => {
+                            let mut o = options.clone();
+                            o.ignore.insert("events".into());
+                            sample_options = o;
+                            &sample_options
+                        }
+                        None => options,
+                    };
+                    if let Some(what) = sample_difference(&sa, &sb, o) {
                         report.differing_samples.0 += 1;
                         report.differing_samples.1.get_or_insert(what);
                     }
@@ -505,9 +621,46 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
             Topic::Snapshots => {
                 let sb = msg.snapshot().map_err(bad_b)?;
                 side_b.snapshot(&sb);
-                if let Some(ma) = pending.next(&rx, Topic::Snapshots) {
+                let mut paired = None;
+                if let Some(c) = report.continuation.as_mut() {
+                    // Paired by index (a resumed run's continue its original's): A's
+                    // before B's first pass unpaired, each still read for its resolver.
+                    loop {
+                        let next = match held_snapshot.take() {
+                            Some(x) => Some(x),
+                            None => match pending.next(&rx, Topic::Snapshots) {
+                                Some(m) => {
+                                    let s = Snapshot::decode(&m.data).map_err(bad_a)?;
+                                    side_a.snapshot(&s);
+                                    Some((m, s))
+                                }
+                                None => None,
+                            },
+                        };
+                        match next {
+                            Some((_, sa)) if sa.index < sb.index => c.unpaired_snapshots.0 += 1,
+                            Some((m, sa)) if sa.index > sb.index => {
+                                held_snapshot = Some((m, sa));
+                                c.unpaired_snapshots.1 += 1;
+                                break;
+                            }
+                            Some(x) => {
+                                c.paired_snapshots += 1;
+                                paired = Some(x);
+                                break;
+                            }
+                            None => {
+                                c.unpaired_snapshots.1 += 1;
+                                break;
+                            }
+                        }
+                    }
+                } else if let Some(ma) = pending.next(&rx, Topic::Snapshots) {
                     let sa = Snapshot::decode(&ma.data).map_err(bad_a)?;
                     side_a.snapshot(&sa);
+                    paired = Some((ma, sa));
+                }
+                if let Some((ma, sa)) = paired {
                     compare_times(
                         &mut report,
                         options,
@@ -530,9 +683,18 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
         a_records += 1;
     }
     let left: Vec<Owned> = pending.queues.into_values().flatten().collect();
+    if let Some(c) = report.continuation.as_mut() {
+        c.unpaired_samples.0 += u64::from(held_sample.is_some());
+        c.unpaired_snapshots.0 += u64::from(held_snapshot.is_some());
+    }
     for m in left.into_iter().chain(rx.iter()) {
-        if m.topic == Topic::Collisions {
-            a_records += CollisionBatch::decode(&m.data).map_err(bad_a)?.len() as u64;
+        match (m.topic, report.continuation.as_mut()) {
+            (Topic::Collisions, _) => {
+                a_records += CollisionBatch::decode(&m.data).map_err(bad_a)?.len() as u64;
+            }
+            (Topic::Energy, Some(c)) => c.unpaired_samples.0 += 1,
+            (Topic::Snapshots, Some(c)) => c.unpaired_snapshots.0 += 1,
+            _ => {}
         }
     }
     drop(rx);
@@ -564,7 +726,9 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
         ));
     }
     report.collisions = (a_records, b_records);
-    if report.first_divergence.is_none() && a_records != b_records {
+    // A continuation's lengths differ by design: what both hold was compared.
+    if report.first_divergence.is_none() && a_records != b_records && report.continuation.is_none()
+    {
         report.first_divergence = Some(Divergence {
             index: a_records.min(b_records),
             t: f64::NAN,

@@ -148,3 +148,79 @@ fn damaged_and_foreign_files_are_errors() {
         );
     }
 }
+
+/// A resumed run against the whole run it continues: paired by run index, sample time
+/// and snapshot index over what both hold (by position, every record differed); and a
+/// continuation of another run is told apart.
+#[test]
+fn a_resumed_run_is_compared_with_the_part_of_the_whole_run_it_continues() {
+    let dir = temp_dir("diff-resumed");
+    let run = |args: &[&str]| {
+        let o = Command::new(env!("CARGO_BIN_EXE_granlog"))
+            .arg("run")
+            .args(["-q", "--n", "600", "--snapshot-every-cpp", "5"])
+            .args(args)
+            .current_dir(&dir)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    run(&["--until-cpp", "20", "--out", "whole.mcap"]);
+    run(&["--until-cpp", "10", "--out", "half.mcap"]);
+    run(&[
+        "--resume",
+        "half.mcap",
+        "--until-cpp",
+        "20",
+        "--out",
+        "rest.mcap",
+    ]);
+    run(&["--until-cpp", "10", "--seed", "2", "--out", "other.mcap"]);
+    run(&[
+        "--resume",
+        "other.mcap",
+        "--until-cpp",
+        "20",
+        "--out",
+        "other-rest.mcap",
+    ]);
+    for (a, b) in [("whole.mcap", "rest.mcap"), ("rest.mcap", "whole.mcap")] {
+        let o = diff(&dir, &[a, b]);
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert_eq!(o.status.code(), Some(1), "{text}");
+        assert!(
+            text.contains("begins at collision 3000 and")
+                && text.contains("0 of 3000 collision records both hold differ")
+                && text.contains("the runs agree where both hold data: 3000 collision records"),
+            "{text}"
+        );
+    }
+    let o = diff(&dir, &["--json", "whole.mcap", "rest.mcap"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let c = &v["continuation"];
+    assert_eq!(c["starts"], serde_json::json!([0, 3000]), "{v}");
+    assert_eq!(c["compared"], 3000);
+    assert_eq!(c["paired_snapshots"], 3, "{v}");
+    assert!(c["paired_samples"].as_u64().unwrap() > 10, "{v}");
+    assert_eq!(v["differing_records"], 0);
+    assert_eq!(v["first_divergence"], serde_json::Value::Null);
+    // Another run's continuation: its records differ from the first one they share.
+    let o = diff(&dir, &["whole.mcap", "other-rest.mcap"]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{text}");
+    assert!(
+        text.contains("first divergence at collision 3000"),
+        "{text}"
+    );
+    assert!(!text.contains("the runs agree"), "{text}");
+    // Two whole runs still pair by position, as before.
+    let o = diff(&dir, &["whole.mcap", "whole.mcap"]);
+    assert_eq!(o.status.code(), Some(0));
+    assert_eq!(
+        serde_json::from_slice::<serde_json::Value>(
+            &diff(&dir, &["--json", "whole.mcap", "whole.mcap"]).stdout
+        )
+        .unwrap()["continuation"],
+        serde_json::Value::Null
+    );
+}

@@ -135,6 +135,43 @@ fn render_report(r: &DiffReport) -> String {
             "collision records not compared: {} records no collisions (record.collisions = off)",
             if r.collisions.0 == 0 { "A" } else { "B" }
         );
+    } else if let Some(c) = &r.continuation {
+        // One log continues the other's run (resumed): compared where both hold data.
+        let (later, earlier) = if c.starts.1 > c.starts.0 {
+            ("B", "A")
+        } else {
+            ("A", "B")
+        };
+        let _ = writeln!(
+            o,
+            "{later} begins at collision {} and {earlier} at {} (a resumed run): records \
+             paired by run index, energy samples by time, snapshots by index",
+            c.starts.0.max(c.starts.1),
+            c.starts.0.min(c.starts.1)
+        );
+        if let Some(d) = &r.first_divergence {
+            let _ = writeln!(
+                o,
+                "first divergence at collision {} (t = {}, disks {} and {} in A, {} and {} in B): {} = {} vs {}",
+                d.index, d.t, d.disks_a.0, d.disks_a.1, d.disks_b.0, d.disks_b.1, d.field, d.a, d.b
+            );
+        }
+        let _ = writeln!(
+            o,
+            "{} of {} collision records both hold differ",
+            r.differing_records, c.compared
+        );
+        let _ = writeln!(
+            o,
+            "{} and {} paired (A alone holds {} and {}, B alone {} and {}); the samples' \
+             event counts, which count from each run's own start, not compared",
+            crate::plural(c.paired_samples, "energy sample"),
+            crate::plural(c.paired_snapshots, "snapshot"),
+            c.unpaired_samples.0,
+            c.unpaired_snapshots.0,
+            c.unpaired_samples.1,
+            c.unpaired_snapshots.1
+        );
     } else if let Some(d) = &r.first_divergence {
         if d.field == "length" {
             let _ = writeln!(
@@ -169,7 +206,18 @@ fn render_report(r: &DiffReport) -> String {
         && r.differing_samples.0 == 0
         && r.differing_snapshots.0 == 0
         && r.channels.is_empty();
-    if !r.equal() && physics_agrees {
+    if let (Some(c), true) = (
+        &r.continuation,
+        r.first_divergence.is_none() && r.differing_samples.0 == 0 && r.differing_snapshots.0 == 0,
+    ) {
+        let _ = writeln!(
+            o,
+            "the runs agree where both hold data: {} collision records, {} and {} the same",
+            c.compared,
+            crate::plural(c.paired_samples, "energy sample"),
+            crate::plural(c.paired_snapshots, "snapshot")
+        );
+    } else if !r.equal() && physics_agrees {
         let _ = writeln!(
             o,
             "the runs agree: {} collision records, energy samples and snapshots the same; only \
