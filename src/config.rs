@@ -546,7 +546,10 @@ impl Config {
             if rate > 0.0 && eps < 1.0 {
                 let t = ((cpp * (1.0 - eps * eps) / 4.0).exp() - 1.0) / rate;
                 let advice = "consider --until-time, --t-floor or --sample-dt none (in a \
-                              config: stop.until_time, stop.t_floor, record.sample_dt = null)";
+                              config: stop.until_time, stop.t_floor, record.sample_dt = null); \
+                              that is if it cools homogeneously: a gas this dissipative may \
+                              instead cluster and collapse (inelastic collapse), which gets \
+                              there far sooner or stops the run";
                 if !t.is_finite() {
                     out.push(format!(
                         "by Haff's law this gas reaches {cpp} collisions per particle only at \
@@ -579,6 +582,33 @@ mod tests {
         c.validate().unwrap();
         let back = Config::from_json(&c.to_json_pretty(), "test").unwrap();
         assert_eq!(back, c);
+    }
+
+    #[test]
+    fn a_far_target_by_haff_warns_and_says_a_collapse_may_come_first() {
+        let c = Config {
+            restitution: Law::Constant { eps: 0.3, tc: None },
+            eta: 0.4,
+            ..Config::default()
+        };
+        let w = c.warnings();
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(
+            w[0].starts_with("by Haff's law this gas reaches 200"),
+            "{}",
+            w[0]
+        );
+        assert!(w[0].contains("inelastic collapse"), "{}", w[0]);
+        // The step law (elastic below g*) and a near target warn of nothing.
+        assert!(Config::default().warnings().is_empty());
+        let near = Config {
+            stop: StopConfig {
+                until_cpp: Some(5.0),
+                ..c.stop.clone()
+            },
+            ..c.clone()
+        };
+        assert!(near.warnings().is_empty());
     }
 
     #[test]
