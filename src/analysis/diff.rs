@@ -158,7 +158,7 @@ pub struct DiffReport {
     pub differing_times: (u64, Option<String>),
     /// Set when the logs begin at different collisions (one continues the other's run:
     /// resumed from a snapshot): records were then paired by run index, energy samples
-    /// by time and snapshots by index, over what both hold.
+    /// and snapshots by time, over what both hold.
     pub continuation: Option<Continuation>,
 }
 
@@ -174,9 +174,9 @@ pub struct Continuation {
     pub paired_samples: u64,
     /// Energy samples with no sample at the same time in the other log: A's, B's.
     pub unpaired_samples: (u64, u64),
-    /// Snapshots paired (the same index in both).
+    /// Snapshots paired (the same time in both).
     pub paired_snapshots: u64,
-    /// Snapshots with no snapshot of the same index in the other log: A's, B's.
+    /// Snapshots with no snapshot at the same time in the other log: A's, B's.
     pub unpaired_snapshots: (u64, u64),
 }
 
@@ -581,12 +581,15 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                         times_b,
                     );
                     // A sample's event count counts from its own run's start (a resumed
-                    // run's from the resume): no part of a continuation's comparison.
+                    // run's from the resume), and the resumed run's first sample is its
+                    // start's where the other's is on a grid: no part of a continuation's
+                    // comparison.
                     let sample_options;
                     let o = match report.continuation {
                         Some(_) => {
                             let mut o = options.clone();
                             o.ignore.insert("events".into());
+                            o.ignore.insert("grid".into());
                             sample_options = o;
                             &sample_options
                         }
@@ -623,7 +626,8 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                 side_b.snapshot(&sb);
                 let mut paired = None;
                 if let Some(c) = report.continuation.as_mut() {
-                    // Paired by index (a resumed run's continue its original's): A's
+                    // Paired by time (not by index: a run stopped off the snapshot
+                    // marks took one there, which the resumed run numbers on from): A's
                     // before B's first pass unpaired, each still read for its resolver.
                     loop {
                         let next = match held_snapshot.take() {
@@ -638,8 +642,8 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                             },
                         };
                         match next {
-                            Some((_, sa)) if sa.index < sb.index => c.unpaired_snapshots.0 += 1,
-                            Some((m, sa)) if sa.index > sb.index => {
+                            Some((_, sa)) if sa.time < sb.time => c.unpaired_snapshots.0 += 1,
+                            Some((m, sa)) if sa.time > sb.time => {
                                 held_snapshot = Some((m, sa));
                                 c.unpaired_snapshots.1 += 1;
                                 break;
@@ -668,7 +672,17 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                         (ma.log_time, ma.publish_time),
                         times_b,
                     );
-                    if let Some(what) = snapshot_difference(&sa, &sb, options) {
+                    let snapshot_options;
+                    let o = match report.continuation {
+                        Some(_) => {
+                            let mut o = options.clone();
+                            o.ignore.insert("index".into());
+                            snapshot_options = o;
+                            &snapshot_options
+                        }
+                        None => options,
+                    };
+                    if let Some(what) = snapshot_difference(&sa, &sb, o) {
                         report.differing_snapshots.0 += 1;
                         report.differing_snapshots.1.get_or_insert(what);
                     }

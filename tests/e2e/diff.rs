@@ -204,6 +204,24 @@ fn a_resumed_run_is_compared_with_the_part_of_the_whole_run_it_continues() {
     assert!(c["paired_samples"].as_u64().unwrap() > 10, "{v}");
     assert_eq!(v["differing_records"], 0);
     assert_eq!(v["first_divergence"], serde_json::Value::Null);
+    // A parent stopped off the snapshot marks (by time: it took a snapshot there, which
+    // its continuation numbers on from), continued with --until-cpp alone (the recorded
+    // until_time is replaced, not kept): the same agreement, snapshots paired by time.
+    run(&["--until-time", "40", "--out", "by-time.mcap"]);
+    run(&[
+        "--resume",
+        "by-time.mcap",
+        "--until-cpp",
+        "20",
+        "--out",
+        "by-time-rest.mcap",
+    ]);
+    let o = diff(&dir, &["whole.mcap", "by-time-rest.mcap"]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("the runs agree where both hold data:") && !text.contains("differ;"),
+        "{text}"
+    );
     // Another run's continuation: its records differ from the first one they share.
     let o = diff(&dir, &["whole.mcap", "other-rest.mcap"]);
     let text = String::from_utf8_lossy(&o.stdout);

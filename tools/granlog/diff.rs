@@ -145,7 +145,7 @@ fn render_report(r: &DiffReport) -> String {
         let _ = writeln!(
             o,
             "{later} begins at collision {} and {earlier} at {} (a resumed run): records \
-             paired by run index, energy samples by time, snapshots by index",
+             paired by run index, energy samples and snapshots by time",
             c.starts.0.max(c.starts.1),
             c.starts.0.min(c.starts.1)
         );
@@ -164,7 +164,8 @@ fn render_report(r: &DiffReport) -> String {
         let _ = writeln!(
             o,
             "{} and {} paired (A alone holds {} and {}, B alone {} and {}); the samples' \
-             event counts, which count from each run's own start, not compared",
+             event counts and grid labels, and the snapshots' numbers, which count from each \
+             run's own start, not compared",
             crate::plural(c.paired_samples, "energy sample"),
             crate::plural(c.paired_snapshots, "snapshot"),
             c.unpaired_samples.0,

@@ -274,7 +274,15 @@ fn build_config(args: &RunArgs) -> Result<Config> {
         c.t0 = v;
     }
     c.restitution = law_from_args(args, c.restitution)?;
-    if args.until_cpp.is_some() || args.until_time.is_some() || args.t_floor.is_some() {
+    if args.resume.is_some()
+        && (args.until_cpp.is_some() || args.until_time.is_some() || args.t_floor.is_some())
+    {
+        // A continuation's stop flags replace all the recorded ones of these kinds: the
+        // one that stopped the recorded run would stop its continuation at once.
+        c.stop.until_cpp = args.until_cpp;
+        c.stop.until_time = args.until_time;
+        c.stop.t_floor = args.t_floor;
+    } else if args.until_cpp.is_some() || args.until_time.is_some() || args.t_floor.is_some() {
         // Explicit stop flags replace the file's or default stop conditions of their kind
         // and, if none of the kind is given, keep the others.
         c.stop.until_cpp =
@@ -421,14 +429,18 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
                 ));
             }
             let cpp = 2.0 * snap.collisions as f64 / config.n as f64;
-            if config.stop.until_cpp.is_some_and(|x| x <= cpp)
-                || config.stop.until_time.is_some_and(|t| t <= snap.time)
-            {
+            let met = match (config.stop.until_cpp, config.stop.until_time) {
+                (Some(x), _) if x <= cpp => Some(format!("until_cpp = {x}")),
+                (_, Some(t)) if t <= snap.time => Some(format!("until_time = {t}")),
+                _ => None,
+            };
+            if let Some(met) = met {
                 return Err(Error::config(
                     "stop",
                     format!(
-                        "the log's last snapshot is already at t = {}, {cpp} collisions per particle: \
-                         give a later stop (e.g. --until-cpp {})",
+                        "the log's last snapshot is already at t = {}, {cpp} collisions per \
+                         particle, past the stop {met}: give a later one (e.g. --until-cpp {}; \
+                         with --resume the stop flags given replace all the recorded ones)",
                         snap.time,
                         2.0 * cpp.max(1.0)
                     ),
