@@ -184,6 +184,13 @@ pub fn plan_render(stats: &Stats, options: &RenderOptions) -> Result<Plan> {
     if pictures.is_empty() {
         warnings.push("the log holds no snapshot: no pictures of the disks drawn".into());
     }
+    if stats.config.t0 == 0.0 {
+        warnings.push(
+            "the disks are at rest (T0 = 0): temperature.png and velocity.png have nothing \
+             to show (T = 0 has no place on a log axis, and c = v/v_T is undefined)"
+                .into(),
+        );
+    }
     if !options.frames && pictures.len() > MAX_PICTURES {
         warnings.push(format!(
             "drawing {MAX_PICTURES} of the {} chosen states, evenly spread in time \
@@ -387,13 +394,18 @@ fn spread(n: usize, k: usize) -> Vec<usize> {
 /// start, the middle and the last one (all if there are at most three).
 fn velocity_choice(snapshots: &[SnapshotStats], matched: &[usize]) -> Vec<usize> {
     let n = snapshots.len();
-    if !matched.is_empty() {
+    let chosen = if !matched.is_empty() {
         matched.to_vec()
     } else if n > 3 {
         vec![1, n / 2, n - 1]
     } else {
         (0..n).collect()
-    }
+    };
+    // c = v/v_T needs a temperature: disks all at rest have no distribution of c.
+    chosen
+        .into_iter()
+        .filter(|&k| snapshots[k].velocity.temperature > 0.0)
+        .collect()
 }
 
 /// The collisions per particle of the log's snapshots, for a message: all of them up to

@@ -556,6 +556,19 @@ fn disks_at_rest_end_the_run_at_once() {
         text.contains("impact speeds: no collision records"),
         "{text}"
     );
+    // Its pictures: the disks drawn, and a warning that T(t) and f(c) have nothing to
+    // show (f(c) drew one point at c = 0 for velocities all zero).
+    let o = granlog(
+        &["render", "rest.mcap", "--out", "fig", "--size", "100"],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("the disks are at rest (T0 = 0)"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(dir.join("fig/snapshot_0000.png").exists());
     // Nor does the run's summary give bytes per collision for no collisions.
     let o = granlog(
         &["run", "--out", "rest2.mcap", "--t0", "0", "--n", "200"],
