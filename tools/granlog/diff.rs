@@ -112,6 +112,15 @@ fn render_stats_diff(s: &StatsDiff) -> String {
     o
 }
 
+/// "differs" after one, "differ" after more.
+fn verb(n: u64) -> &'static str {
+    if n == 1 {
+        "differs"
+    } else {
+        "differ"
+    }
+}
+
 fn render_report(r: &DiffReport) -> String {
     let mut o = String::new();
     for (k, a, b) in &r.metadata {
@@ -195,13 +204,28 @@ fn render_report(r: &DiffReport) -> String {
         );
     }
     if let (n, Some(first)) = &r.differing_samples {
-        let _ = writeln!(o, "{n} energy samples differ; first: {first}");
+        let _ = writeln!(
+            o,
+            "{} {}; first: {first}",
+            crate::plural(*n, "energy sample"),
+            verb(*n)
+        );
     }
     if let (n, Some(first)) = &r.differing_snapshots {
-        let _ = writeln!(o, "{n} snapshots differ; first: {first}");
+        let _ = writeln!(
+            o,
+            "{} {}; first: {first}",
+            crate::plural(*n, "snapshot"),
+            verb(*n)
+        );
     }
     if let (n, Some(first)) = &r.differing_times {
-        let _ = writeln!(o, "{n} messages differ in their times; first: {first}");
+        let _ = writeln!(
+            o,
+            "{} {} in their times; first: {first}",
+            crate::plural(*n, "message"),
+            verb(*n)
+        );
     }
     let physics_agrees = r.first_divergence.is_none()
         && r.differing_samples.0 == 0

@@ -109,14 +109,10 @@ pub fn export(args: ExportArgs) -> Result<Outcome> {
         }
     }
     // A log without its summary (cut, damaged, or still being written) exports what it
-    // holds, and says so, as stats and render do.
-    if granlog::log::index::LogIndex::open(&args.log)?.is_none() {
-        crate::say(&format!(
-            "granlog: warning: {} is not finalized (cut, damaged, or still being written): \
-             exporting what it holds",
-            args.log.display()
-        ));
-    }
+    // holds, and says so once it has (as stats and render do).
+    let unfinished = granlog::log::index::LogIndex::open(&args.log)
+        .map(|index| index.is_none())
+        .unwrap_or(false);
     let output = Output::create(&args.out, args.force, OnFailure::Remove)?;
     let io = |output: &Output| {
         let path = output.writing_to().to_path_buf();
@@ -130,7 +126,7 @@ pub fn export(args: ExportArgs) -> Result<Outcome> {
                 xyz::write_frame(&mut w, config, snap).map_err(io(&output))
             })?;
             w.flush().map_err(io(&output))?;
-            format!("{n} frames of extended XYZ")
+            format!("{} of extended XYZ", crate::plural(n, "frame"))
         }
         Format::Csv => {
             let mut w = BufWriter::new(output.file());
@@ -154,6 +150,13 @@ pub fn export(args: ExportArgs) -> Result<Outcome> {
     };
     let path = output.path().to_path_buf();
     output.commit()?;
+    if unfinished {
+        crate::say(&format!(
+            "granlog: warning: {} is not finalized (cut, damaged, or still being written): \
+             exported what it holds",
+            args.log.display()
+        ));
+    }
     if let Some(meta) = sidecar {
         let side = path.with_extension("json");
         let text = serde_json::to_string_pretty(&meta).expect("JSON serialises") + "\n";

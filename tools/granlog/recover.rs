@@ -30,14 +30,13 @@ pub fn recover(args: RecoverArgs) -> Result<Outcome> {
         }
         Recovery::Recovered(r) => {
             crate::outln!(
-                "{}: {} collision records (run indices {}..{}), {} snapshots, {} energy samples, \
-                 up to t = {}",
+                "{}: {} (run indices {}..{}), {}, {}, up to t = {}",
                 args.output.display(),
-                r.collisions,
+                crate::plural(r.collisions, "collision record"),
                 r.first_collision,
                 r.first_collision + r.collisions,
-                r.snapshots,
-                r.samples,
+                crate::plural(r.snapshots, "snapshot"),
+                crate::plural(r.samples, "energy sample"),
                 r.last_time
             );
             if !r.damage.is_empty() {
