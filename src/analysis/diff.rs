@@ -359,6 +359,40 @@ fn compare_times(
     }
 }
 
+/// In a continuation, A's item (sample or snapshot) at B's item's time `tb`, if A has
+/// one: A's earlier items pass unpaired, a later one is held for B's next (`held`);
+/// `next_a` reads A's next item. Counts the paired and the unpaired (A's, B's).
+fn pair_by_time<T>(
+    tb: f64,
+    held: &mut Option<(Owned, T)>,
+    mut next_a: impl FnMut() -> Result<Option<(Owned, T)>>,
+    time: impl Fn(&T) -> f64,
+    (paired, unpaired): (&mut u64, &mut (u64, u64)),
+) -> Result<Option<(Owned, T)>> {
+    loop {
+        let next = match held.take() {
+            Some(x) => Some(x),
+            None => next_a()?,
+        };
+        match next {
+            Some((_, a)) if time(&a) < tb => unpaired.0 += 1,
+            Some(x) if time(&x.1) > tb => {
+                *held = Some(x);
+                unpaired.1 += 1;
+                return Ok(None);
+            }
+            Some(x) => {
+                *paired += 1;
+                return Ok(Some(x));
+            }
+            None => {
+                unpaired.1 += 1;
+                return Ok(None);
+            }
+        }
+    }
+}
+
 /// Compares logs `a` and `b` event by event.
 pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport> {
     let (rx, handle) = stream(a);
@@ -534,39 +568,16 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                 let mut paired = None;
                 if let Some(c) = report.continuation.as_mut() {
                     // Paired by time: A's samples before B's pass unpaired.
-                    loop {
-                        let next = match held_sample.take() {
-                            Some(x) => Some(x),
-                            None => match pending.next(&rx, Topic::Energy) {
-                                Some(m) => {
-                                    let s: EnergySample = serde_json::from_slice(&m.data)
-                                        .map_err(|e| bad_a(e.to_string()))?;
-                                    Some((m, s))
-                                }
-                                None => None,
-                            },
+                    let next_a = || -> Result<Option<(Owned, EnergySample)>> {
+                        let Some(m) = pending.next(&rx, Topic::Energy) else {
+                            return Ok(None);
                         };
-                        match next {
-                            Some((m, sa)) if sa.t < sb.t => {
-                                drop(m);
-                                c.unpaired_samples.0 += 1;
-                            }
-                            Some((m, sa)) if sa.t > sb.t => {
-                                held_sample = Some((m, sa));
-                                c.unpaired_samples.1 += 1;
-                                break;
-                            }
-                            Some(x) => {
-                                c.paired_samples += 1;
-                                paired = Some(x);
-                                break;
-                            }
-                            None => {
-                                c.unpaired_samples.1 += 1;
-                                break;
-                            }
-                        }
-                    }
+                        let s =
+                            serde_json::from_slice(&m.data).map_err(|e| bad_a(e.to_string()))?;
+                        Ok(Some((m, s)))
+                    };
+                    let counts = (&mut c.paired_samples, &mut c.unpaired_samples);
+                    paired = pair_by_time(sb.t, &mut held_sample, next_a, |s| s.t, counts)?;
                 } else if let Some(ma) = pending.next(&rx, Topic::Energy) {
                     let sa: EnergySample =
                         serde_json::from_slice(&ma.data).map_err(|e| bad_a(e.to_string()))?;
@@ -629,36 +640,16 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                     // Paired by time (not by index: a run stopped off the snapshot
                     // marks took one there, which the resumed run numbers on from): A's
                     // before B's first pass unpaired, each still read for its resolver.
-                    loop {
-                        let next = match held_snapshot.take() {
-                            Some(x) => Some(x),
-                            None => match pending.next(&rx, Topic::Snapshots) {
-                                Some(m) => {
-                                    let s = Snapshot::decode(&m.data).map_err(bad_a)?;
-                                    side_a.snapshot(&s);
-                                    Some((m, s))
-                                }
-                                None => None,
-                            },
+                    let next_a = || -> Result<Option<(Owned, Snapshot)>> {
+                        let Some(m) = pending.next(&rx, Topic::Snapshots) else {
+                            return Ok(None);
                         };
-                        match next {
-                            Some((_, sa)) if sa.time < sb.time => c.unpaired_snapshots.0 += 1,
-                            Some((m, sa)) if sa.time > sb.time => {
-                                held_snapshot = Some((m, sa));
-                                c.unpaired_snapshots.1 += 1;
-                                break;
-                            }
-                            Some(x) => {
-                                c.paired_snapshots += 1;
-                                paired = Some(x);
-                                break;
-                            }
-                            None => {
-                                c.unpaired_snapshots.1 += 1;
-                                break;
-                            }
-                        }
-                    }
+                        let s = Snapshot::decode(&m.data).map_err(bad_a)?;
+                        side_a.snapshot(&s);
+                        Ok(Some((m, s)))
+                    };
+                    let counts = (&mut c.paired_snapshots, &mut c.unpaired_snapshots);
+                    paired = pair_by_time(sb.time, &mut held_snapshot, next_a, |s| s.time, counts)?;
                 } else if let Some(ma) = pending.next(&rx, Topic::Snapshots) {
                     let sa = Snapshot::decode(&ma.data).map_err(bad_a)?;
                     side_a.snapshot(&sa);
