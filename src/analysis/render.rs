@@ -23,7 +23,6 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::analysis::stats::{SnapshotStats, Stats};
-use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::log::{read_log, Flow, Snapshot, Topic};
 use crate::physics::restitution::Law;
@@ -539,13 +538,20 @@ fn law_label(law: &Law) -> String {
 }
 
 /// The line every figure carries: N, η, T₀ and the law.
-fn params_line(c: &Config) -> String {
+fn params_line(s: &Stats) -> String {
+    let c = &s.config;
     format!(
-        "N = {} disks, η = {}, T₀ = {}; {}",
+        "N = {} disks, η = {}, T₀ = {}; {}{}",
         format_count(c.n),
         format_number(c.eta, 6),
         format_number(c.t0, 6),
-        law_label(&c.restitution)
+        law_label(&c.restitution),
+        // As stats' header says it: a picture of a cut log shows only what it holds.
+        if s.complete {
+            ""
+        } else {
+            "  [log NOT complete: what it holds]"
+        }
     )
 }
 
@@ -963,14 +969,15 @@ struct Scene {
 }
 
 impl Scene {
-    /// The scene of a run with config `c`.
-    fn new(c: &Config) -> Self {
+    /// The scene of the run of `stats`.
+    fn new(stats: &Stats) -> Self {
+        let c = &stats.config;
         Scene {
             l: crate::physics::theory::box_length(c.n, c.eta, c.sigma),
             sigma: c.sigma,
             t0: c.t0,
             n: c.n,
-            params: params_line(c),
+            params: params_line(stats),
         }
     }
 
@@ -1378,7 +1385,7 @@ pub fn render_log(
         path: dir.to_path_buf(),
         error,
     })?;
-    let scene = Scene::new(&stats.config);
+    let scene = Scene::new(stats);
     let montage = match plan.tiles {
         0 => None,
         tiles => Some(
@@ -1544,7 +1551,7 @@ type TheoryCurve = fn(&crate::analysis::stats::TemperaturePoint) -> Option<f64>;
 fn plot_temperature<DB: DrawingBackend>(area: &Area<DB>, s: &Stats, px: Px) -> Drawn {
     let e = one_line;
     let (_, _, _, legend) = px.fonts();
-    let params = params_line(&s.config);
+    let params = params_line(s);
     let body = plot_title(area, &["Temperature against time", &params], px)?;
     let pts: Vec<_> = s.temperature.iter().filter(|p| p.t > 0.0).collect();
     let x = LogAxis::around(pts.iter().map(|p| p.t), 1.5);
@@ -1795,7 +1802,7 @@ fn plot_velocity<DB: DrawingBackend>(
     chosen: &[usize],
     px: Px,
 ) -> Drawn {
-    let params = params_line(&s.config);
+    let params = params_line(s);
     let note = format!(
         "error bars: Poisson, ± f/√count; bins with fewer than {MIN_BIN_COUNT} disks not shown; \
          markers offset by up to ±{DODGE} in c to stay apart"
@@ -1970,7 +1977,7 @@ fn curves(
 /// 2C/N = 0, as dashed lines), with the legend in a column of its own.
 fn plot_clustering<DB: DrawingBackend>(area: &Area<DB>, s: &Stats, px: Px) -> Drawn {
     let (_, _, _, legend) = px.fonts();
-    let params = params_line(&s.config);
+    let params = params_line(s);
     let title = "Clustering: density fluctuations and structure factor";
     let body = plot_title(area, &[title, &params], px)?;
     let (w, h) = body.dim_in_pixel();

@@ -394,10 +394,15 @@ fn pictures_of_a_cut_log_come_with_a_warning() {
         err.contains("granlog: warning: cut.mcap is not complete (cut or damaged)"),
         "{err}"
     );
+    // And the pictures say so themselves, under their titles, as stats' header does.
+    let svg = std::fs::read_to_string(dir.join("fig/temperature.svg")).unwrap();
+    assert!(svg.contains("log NOT complete"), "no mark in the picture");
     let o = granlog(
         &dir,
         &["render", "r.mcap", "--out", "whole", "--size", "100"],
     );
     assert_eq!(o.status.code(), Some(0), "{o:?}");
     assert!(!String::from_utf8_lossy(&o.stderr).contains("not complete"));
+    let svg = std::fs::read_to_string(dir.join("whole/temperature.svg")).unwrap();
+    assert!(!svg.contains("NOT complete"));
 }
