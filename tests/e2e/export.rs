@@ -133,6 +133,10 @@ fn export_refuses_what_it_cannot_do() {
             "standard output",
         ),
         (
+            &["export", "a.mcap", "--format", "xyz", "--out", "-"][..],
+            "xyz to standard output",
+        ),
+        (
             &[
                 "export", "a.mcap", "--format", "csv", "--at", "1,2", "--out", "s.csv",
             ],
@@ -174,6 +178,14 @@ fn export_refuses_what_it_cannot_do() {
     for f in ["s.csv", "s.xyz", "s.json", "-", "-.json"] {
         assert!(!dir.join(f).exists(), "{f} left behind");
     }
+    // The refusal of standard output suggests what does write there only for CSV (replay
+    // writes CSV, not XYZ).
+    let o = granlog(&["export", "a.mcap", "--format", "xyz", "--out", "-"], &dir);
+    assert!(
+        stderr(&o).contains("give a file name") && !stderr(&o).contains("replay"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 /// The Foxglove companion: its own MCAP file, in time order, with the disks of every

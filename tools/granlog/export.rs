@@ -72,9 +72,17 @@ pub fn export(args: ExportArgs) -> Result<Outcome> {
     if args.out.as_os_str() == "-" {
         return Err(Error::argument(
             "out",
-            "export writes a file (csv: with its metadata beside it in NAME.json), not \
-             standard output; for one state on standard output use \
-             `granlog replay LOG --at T --out -`",
+            match args.format {
+                Format::Csv => {
+                    "export writes a file, with its metadata beside it in NAME.json, not \
+                     standard output; for one state as CSV on standard output use \
+                     `granlog replay LOG --at T --out -`"
+                }
+                Format::Xyz | Format::Foxglove => {
+                    "export writes a file, not standard output: give a file name (e.g. \
+                     --out states.xyz)"
+                }
+            },
         ));
     }
     granlog::log::refuse_same_file(&args.log, &args.out, "the export", "out")?;
