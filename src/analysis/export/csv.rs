@@ -43,7 +43,8 @@ pub fn metadata(log: &str, config: &Config, snap: &Snapshot, snapshot: bool) -> 
         "sigma": config.sigma,
         "mass": config.mass,
         "temperature": config.mass * kinetic / (2.0 * n as f64),
-        "columns": {"id": "disk id", "x": "x at t, wrapped into [0, L) [sigma]", "y": "y [sigma]",
+        "columns": {"id": "disk id", "x": "x at t, wrapped into [0, L) [sigma]",
+                    "y": "y at t, wrapped into [0, L) [sigma]",
                     "vx": "velocity x [sqrt(T0/m)]", "vy": "velocity y [sqrt(T0/m)]"},
     })
 }
