@@ -30,6 +30,9 @@ fn bad_input_gives_one_line_and_exit_2_and_no_file() {
         &["--g-star", "-0.1"],
         &["--n", "1"],
         &["--n", "abc"],
+        &["--n", "-5"],
+        &["--n", "2.5"],
+        &["--seed", "-1"],
         &["--n", "4000000000"], // far more memory than any test machine has
         &["--t0", "inf"],
         &["--t0", "-1"],
@@ -600,6 +603,33 @@ fn very_fast_and_very_slow_gases_run_and_verify() {
         let o = granlog(&["replay", &out, "--verify"], &dir);
         assert_eq!(o.status.code(), Some(0), "{t0}: {}", stderr(&o));
     }
+}
+
+#[test]
+fn counts_take_plain_words_and_powers_of_ten() {
+    let dir = temp_dir("counts");
+    let o = granlog(&["run", "--n", "-5", "--no-record"], &dir);
+    assert!(
+        stderr(&o).contains("'-5' for '--n <N>': must be 0 or more"),
+        "{}",
+        stderr(&o)
+    );
+    let o = granlog(
+        &[
+            "run",
+            "--n",
+            "3e2",
+            "--until-cpp",
+            "1",
+            "--no-record",
+            "--json",
+            "-q",
+        ],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["n"], 300);
 }
 
 #[test]

@@ -54,10 +54,10 @@ pub struct RunArgs {
     #[arg(long)]
     print_config: bool,
     /// Seed of the random initial state [default: 1].
-    #[arg(long)]
+    #[arg(long, value_parser = parse_whole)]
     seed: Option<u64>,
     /// Number of disks N [default: 10000].
-    #[arg(long)]
+    #[arg(long, value_parser = parse_whole)]
     n: Option<u64>,
     /// Packing fraction eta = pi sigma^2 N / (4 L^2) [default: 0.1].
     #[arg(long)]
@@ -134,6 +134,23 @@ pub struct RunArgs {
 /// A grid spacing given on the command line: a number, or `none` for no such grid.
 #[derive(Clone, Copy, Debug)]
 pub struct Spacing(Option<f64>);
+
+/// A whole number of 0 or more, also written as 1e6 (clap's own message for "-5" or
+/// "1.5" was "invalid digit found in string").
+fn parse_whole(text: &str) -> std::result::Result<u64, String> {
+    let text = text.trim();
+    if let Ok(v) = text.parse::<u64>() {
+        return Ok(v);
+    }
+    match text.parse::<f64>() {
+        Ok(v) if v < 0.0 => Err("must be 0 or more".into()),
+        Ok(v) if v.fract() != 0.0 => Err("must be a whole number".into()),
+        // Exact as a float up to 2^53.
+        Ok(v) if v <= 9_007_199_254_740_992.0 => Ok(v as u64),
+        Ok(_) => Err("too large".into()),
+        Err(_) => Err("not a number".into()),
+    }
+}
 
 fn parse_spacing(text: &str) -> std::result::Result<Spacing, String> {
     if text.eq_ignore_ascii_case("none") || text.eq_ignore_ascii_case("null") {
