@@ -353,7 +353,7 @@ fn diff_at_zero_tolerance_tells_minus_zero_from_zero_and_compares_message_times(
         "{}",
         String::from_utf8_lossy(&o.stdout)
     );
-    assert!(String::from_utf8_lossy(&o.stdout).contains("differ in their times"));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("differs in log or publish time"));
     let o = granlog(&["diff", "a.mcap", "d.mcap", "--ignore", "log_time"], &dir);
     assert_eq!(
         o.status.code(),

@@ -222,7 +222,7 @@ fn render_report(r: &DiffReport) -> String {
     if let (n, Some(first)) = &r.differing_times {
         let _ = writeln!(
             o,
-            "{} {} in their times; first: {first}",
+            "{} {} in log or publish time; first: {first}",
             crate::plural(*n, "message"),
             verb(*n)
         );
