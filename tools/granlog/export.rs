@@ -151,8 +151,11 @@ pub fn export(args: ExportArgs) -> Result<Outcome> {
         Format::Foxglove => {
             let w = foxglove::write_companion(&args.log, &frames, BufWriter::new(output.file()))?;
             format!(
-                "{} scenes, {} energy samples, {} collision bins, {} notes for Foxglove",
-                w.scenes, w.samples, w.bins, w.logs
+                "{}, {}, {}, {} for Foxglove",
+                crate::plural(w.scenes, "scene"),
+                crate::plural(w.samples, "energy sample"),
+                crate::plural(w.bins, "collision bin"),
+                crate::plural(w.logs, "note")
             )
         }
     };
