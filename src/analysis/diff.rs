@@ -411,6 +411,18 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
     let (mut side_a, mut side_b) = (Side::default(), Side::default());
     // A's next sample and snapshot, read ahead while pairing a continuation.
     let mut held_sample: Option<(Owned, EnergySample)> = None;
+    // What a continuation's samples and snapshots leave out besides: a sample's event
+    // count counts from its own run's start (a resumed run's from the resume), the
+    // resumed run's first sample is its start's where the other's is on a grid, and a
+    // run stopped off its snapshot marks took one there, which the resumed run numbers
+    // on from.
+    let leaving_out = |fields: &[&str]| {
+        let mut o = options.clone();
+        o.ignore.extend(fields.iter().map(|f| f.to_string()));
+        o
+    };
+    let continued_samples = leaving_out(&["events", "grid"]);
+    let continued_snapshots = leaving_out(&["index"]);
     let mut held_snapshot: Option<(Owned, Snapshot)> = None;
     let summary_b = read_log(b, |msg| {
         let bad_b = |m: String| Error::bad_log(b, m);
@@ -591,19 +603,8 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                         (ma.log_time, ma.publish_time),
                         times_b,
                     );
-                    // A sample's event count counts from its own run's start (a resumed
-                    // run's from the resume), and the resumed run's first sample is its
-                    // start's where the other's is on a grid: no part of a continuation's
-                    // comparison.
-                    let sample_options;
                     let o = match report.continuation {
-                        Some(_) => {
-                            let mut o = options.clone();
-                            o.ignore.insert("events".into());
-                            o.ignore.insert("grid".into());
-                            sample_options = o;
-                            &sample_options
-                        }
+                        Some(_) => &continued_samples,
                         None => options,
                     };
                     if let Some(what) = sample_difference(&sa, &sb, o) {
@@ -663,14 +664,8 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                         (ma.log_time, ma.publish_time),
                         times_b,
                     );
-                    let snapshot_options;
                     let o = match report.continuation {
-                        Some(_) => {
-                            let mut o = options.clone();
-                            o.ignore.insert("index".into());
-                            snapshot_options = o;
-                            &snapshot_options
-                        }
+                        Some(_) => &continued_snapshots,
                         None => options,
                     };
                     if let Some(what) = snapshot_difference(&sa, &sb, o) {

@@ -6,7 +6,9 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use granlog::analysis::diff::{diff_logs, diff_stats, DiffOptions, DiffReport, StatsDiff};
+use granlog::analysis::diff::{
+    diff_logs, diff_stats, DiffOptions, DiffReport, Divergence, StatsDiff,
+};
 use granlog::{Error, Result};
 
 use crate::Outcome;
@@ -112,6 +114,14 @@ fn render_stats_diff(s: &StatsDiff) -> String {
     o
 }
 
+/// The line that names the first record that differs.
+fn first_divergence(d: &Divergence) -> String {
+    format!(
+        "first divergence at collision {} (t = {}, disks {} and {} in A, {} and {} in B): {} = {} vs {}\n",
+        d.index, d.t, d.disks_a.0, d.disks_a.1, d.disks_b.0, d.disks_b.1, d.field, d.a, d.b
+    )
+}
+
 /// "differs" after one, "differ" after more.
 fn verb(n: u64) -> &'static str {
     if n == 1 {
@@ -159,11 +169,7 @@ fn render_report(r: &DiffReport) -> String {
             c.starts.0.min(c.starts.1)
         );
         if let Some(d) = &r.first_divergence {
-            let _ = writeln!(
-                o,
-                "first divergence at collision {} (t = {}, disks {} and {} in A, {} and {} in B): {} = {} vs {}",
-                d.index, d.t, d.disks_a.0, d.disks_a.1, d.disks_b.0, d.disks_b.1, d.field, d.a, d.b
-            );
+            o += &first_divergence(d);
         }
         let _ = writeln!(
             o,
@@ -190,11 +196,7 @@ fn render_report(r: &DiffReport) -> String {
                 d.index, d.a, d.b
             );
         } else {
-            let _ = writeln!(
-                o,
-                "first divergence at collision {} (t = {}, disks {} and {} in A, {} and {} in B): {} = {} vs {}",
-                d.index, d.t, d.disks_a.0, d.disks_a.1, d.disks_b.0, d.disks_b.1, d.field, d.a, d.b
-            );
+            o += &first_divergence(d);
         }
         let _ = writeln!(
             o,

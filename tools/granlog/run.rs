@@ -480,24 +480,17 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
     let asked = match args.threads {
         Some(p) => usize::from(p),
         None => {
-            let p = granlog::engine::parallel::default_threads(config.n, cores);
-            let busy = if p > 1 {
-                cores_busy_elsewhere(cores)
-            } else {
-                None
-            };
-            match busy {
-                Some(b)
-                    if granlog::engine::parallel::default_threads_beside(config.n, cores, b)
-                        < p =>
-                {
-                    let p = granlog::engine::parallel::default_threads_beside(config.n, cores, b);
+            use granlog::engine::parallel::{default_threads, default_threads_beside};
+            let p = default_threads(config.n, cores);
+            let busy = (p > 1).then(|| cores_busy_elsewhere(cores)).flatten();
+            match busy.map(|b| (b, default_threads_beside(config.n, cores, b))) {
+                Some((b, fewer)) if fewer < p => {
                     crate::say(&format!(
                         "granlog: note: other programs keep {b:.1} of the {cores} cores busy: \
                          running on {} (--threads P to choose; the log is the same)",
-                        crate::plural(p as u64, "thread")
+                        crate::plural(fewer as u64, "thread")
                     ));
-                    p
+                    fewer
                 }
                 _ => p,
             }

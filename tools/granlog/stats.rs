@@ -262,6 +262,8 @@ pub fn render_stats(path: &Path, s: &Stats) -> String {
     for sn in &s.snapshots {
         let v = &sn.velocity;
         let cl = &sn.clustering;
+        // c = v/v_T is undefined for disks at rest (T = 0).
+        let defined = |x: String| if v.temperature > 0.0 { x } else { "-".into() };
         let var_at = |target: f64| {
             cl.density_variance
                 .iter()
@@ -275,17 +277,8 @@ pub fn render_stats(path: &Path, s: &Stats) -> String {
             sn.t,
             sn.cpp,
             v.temperature,
-            // c = v/v_T is undefined for disks at rest (T = 0).
-            if v.temperature > 0.0 {
-                format!("{:+.4} ± {:.4}", v.a2, v.a2_error)
-            } else {
-                "-".into()
-            },
-            if v.temperature > 0.0 {
-                format!("{:.3e} [{:.3e}]", v.tail_c2.0, v.tail_c2.1)
-            } else {
-                "-".into()
-            },
+            defined(format!("{:+.4} ± {:.4}", v.a2, v.a2_error)),
+            defined(format!("{:.3e} [{:.3e}]", v.tail_c2.0, v.tail_c2.1)),
             v.step_interval
                 .map_or("-".into(), |(a, b)| format!("{a:.3e} [{b:.3e}]")),
             var_at(4.0),
