@@ -452,11 +452,37 @@ pub struct Engine {
     // Set for a lane of the parallel engine: where its events route their disks' queue
     // entries and find the tangent passes (`crate::engine::parallel`).
     part: Option<Box<Part>>,
+    // The threads `plan_all` plans on.
+    plan_threads: usize,
+}
+
+/// Disks from which [`Engine::plan_all`] uses more than one thread (below, a thread
+/// costs more than it saves).
+const PLAN_ON_THREADS_FROM: usize = 1 << 16;
+
+/// Disks a thread of [`Engine::plan_all`] plans before they are filed: its buffer holds
+/// this many plans (1.3 MB), whatever N.
+const PLAN_BLOCK: usize = 1 << 15;
+
+/// A block's plans: each disk's best collision, next crossing time and step; and the
+/// cells scanned and disks found.
+struct Plans {
+    plans: Vec<(Prediction, f64, u8)>,
+    scanned: (u64, u64),
 }
 
 impl Engine {
     /// An engine at t = 0 for a validated config and its initial state.
     pub fn new(config: &Config, init: &InitialState) -> Self {
+        let mut e = Self::unplanned(config, init);
+        e.plan_all();
+        e
+    }
+
+    /// [`Engine::new`] with every disk filed but none planned yet: [`Engine::plan_all`]
+    /// must come before the first event (so that the plans can be made on the threads
+    /// the run will have).
+    pub fn unplanned(config: &Config, init: &InitialState) -> Self {
         let disks = crate::engine::memory::collected(
             init.pos.len(),
             init.pos.iter().zip(&init.vel).map(|(p, v)| Disk {
@@ -486,6 +512,20 @@ impl Engine {
         collisions: u64,
         dissipated: f64,
     ) -> Self {
+        let mut e = Self::unplanned_from_state(config, disks, now, collisions, dissipated);
+        e.plan_all();
+        e
+    }
+
+    /// [`Engine::from_state`] with every disk filed but none planned yet (see
+    /// [`Engine::unplanned`]).
+    pub fn unplanned_from_state(
+        config: &Config,
+        disks: Vec<DiskState>,
+        now: f64,
+        collisions: u64,
+        dissipated: f64,
+    ) -> Self {
         let disks = crate::engine::memory::collected(
             disks.len(),
             disks.into_iter().map(|state| Disk {
@@ -496,6 +536,7 @@ impl Engine {
         Self::from_records(config, disks, now, collisions, dissipated)
     }
 
+    /// An engine over `disks`, each filed in the grid, none planned.
     fn from_records(
         config: &Config,
         disks: Vec<Disk>,
@@ -532,14 +573,22 @@ impl Engine {
             kinetic: 0.0,
             dissipated,
             part: None,
+            plan_threads: 1,
         };
         e.kinetic = e.kinetic_energy();
-        e.file_and_predict_all();
+        e.file_all();
         e
     }
 
-    /// Files every disk in the grid (empty) and plans it afresh.
-    fn file_and_predict_all(&mut self) {
+    /// The threads on which the engine plans every disk afresh, at its start
+    /// ([`Engine::plan_all`]) and after a grid review (1: on the calling thread). The
+    /// plans are the same on any number.
+    pub fn set_plan_threads(&mut self, threads: usize) {
+        self.plan_threads = threads.max(1);
+    }
+
+    /// Files every disk in the grid (empty).
+    fn file_all(&mut self) {
         for i in 0..self.n {
             // Cell coordinates in the disk's reference frame (x_ref + drift, unwrapped),
             // where the crossing times are computed.
@@ -548,9 +597,79 @@ impl Engine {
             let (cx, cy) = ((p.x / w).floor() as i32, (p.y / w).floor() as i32);
             self.cells.insert(i as u32, cx, cy);
         }
-        for i in 0..self.n {
-            self.predict(i);
+    }
+
+    /// Plans every disk afresh ([`Engine::predict`]), on [`Engine::set_plan_threads`]
+    /// threads for a large system: a disk's plan reads only the states, the grid and the
+    /// tangent passes, none of which planning changes, so each thread plans a block of
+    /// disks into a buffer and the blocks are then filed in order, exactly as one thread
+    /// would have filed them.
+    pub fn plan_all(&mut self) {
+        let threads = self.plan_threads;
+        if threads < 2 || self.n < PLAN_ON_THREADS_FROM {
+            for i in 0..self.n {
+                self.predict(i);
+            }
+            return;
         }
+        let mut start = 0;
+        while start < self.n {
+            let blocks: Vec<std::ops::Range<usize>> = (0..threads)
+                .map(|k| {
+                    let a = (start + k * PLAN_BLOCK).min(self.n);
+                    a..(a + PLAN_BLOCK).min(self.n)
+                })
+                .filter(|r| !r.is_empty())
+                .collect();
+            let this = &*self;
+            let planned: Vec<Plans> = std::thread::scope(|s| {
+                let handles: Vec<_> = blocks
+                    .iter()
+                    .map(|r| s.spawn(move || this.plans(r.clone())))
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+                    .collect()
+            });
+            for (r, p) in blocks.iter().zip(planned) {
+                self.scanned.0 += p.scanned.0;
+                self.scanned.1 += p.scanned.1;
+                for (i, (next, crossing_t, step)) in r.clone().zip(p.plans) {
+                    self.disks[i].next = next;
+                    self.steps[i] = step;
+                    self.file_entry(i, next.t.min(crossing_t));
+                }
+            }
+            start = blocks.last().map_or(self.n, |r| r.end);
+        }
+    }
+
+    /// The plans of the disks `range` (each disk's best collision, next crossing time
+    /// and step, as [`Engine::predict`] makes them) and the cells scanned and disks
+    /// found, without filing them.
+    fn plans(&self, range: std::ops::Range<usize>) -> Plans {
+        let mut out = Plans {
+            plans: Vec::with_capacity(range.len()),
+            scanned: (0, 0),
+        };
+        let mut crowded = Vec::new();
+        for i in range {
+            let (cells, k) = self.block(i);
+            let mut found = Gathered::with_buffer(crowded);
+            self.gather(&cells[..k], &mut found);
+            out.scanned.0 += found.cells as u64;
+            out.scanned.1 += (found.len + found.crowded.len()) as u64;
+            let mut next = Prediction::NONE;
+            self.improve(i, &found.ids[..found.len], &mut next);
+            if !found.crowded.is_empty() {
+                self.improve(i, &found.crowded, &mut next);
+            }
+            crowded = found.crowded;
+            let (crossing_t, step) = self.next_crossing(i);
+            out.plans.push((next, crossing_t, step));
+        }
+        out
     }
 
     /// Reviews the cell width after every `review_window` collisions: a grid whose scans
@@ -587,7 +706,8 @@ impl Engine {
         self.cells = grid_of_width(self.n, l, wanted, self.sigma);
         self.margin = crossing_margin(self.cells.width, self.sigma, self.cells.nc);
         self.counters.regrids += 1;
-        self.file_and_predict_all();
+        self.file_all();
+        self.plan_all();
     }
 
     /// Current simulated time.
@@ -916,7 +1036,13 @@ impl Engine {
         self.disks[i].next = next;
         let (crossing_t, step) = self.next_crossing(i);
         self.steps[i] = step;
-        let t = next.t.min(crossing_t);
+        self.file_entry(i, next.t.min(crossing_t));
+    }
+
+    /// Sets disk `i`'s queue entry to `t` (through the lane's part in the parallel
+    /// engine).
+    #[inline]
+    fn file_entry(&mut self, i: usize, t: f64) {
         match self.part.as_deref_mut() {
             None => self.queue.set(i, t),
             Some(part) => part.route(&mut self.queue, &self.cells, i, t),
@@ -1198,6 +1324,53 @@ mod tests {
         match e.next_event() {
             Event::Collision(c) => assert_eq!((c.t, c.i, c.j), (6.0, 0, 2)),
             other => panic!("expected the head-on collision, got {other:?}"),
+        }
+    }
+
+    /// Plans made on several threads are those of one: every disk's plan, step and queue
+    /// entry and the scan counts, to the bit, and the events that follow. N is past
+    /// [`PLAN_ON_THREADS_FROM`] and more than two threads' blocks, so the planning takes
+    /// two rounds, the last block short.
+    #[test]
+    fn plans_on_threads_are_the_plans_of_one() {
+        let config = Config {
+            n: 2 * PLAN_BLOCK as u64 + 4321,
+            eta: 0.2,
+            seed: 7,
+            ..Config::default()
+        };
+        assert!(config.n as usize > PLAN_ON_THREADS_FROM);
+        let init = crate::run::init::initial_state(&config).unwrap();
+        let one = Engine::new(&config, &init);
+        for threads in [2, 3] {
+            let mut many = Engine::unplanned(&config, &init);
+            many.set_plan_threads(threads);
+            many.plan_all();
+            assert_eq!(many.scanned, one.scanned, "{threads} threads");
+            for i in 0..one.n {
+                let (a, b) = (&one.disks[i].next, &many.disks[i].next);
+                assert_eq!(
+                    (
+                        a.t.to_bits(),
+                        a.partner,
+                        a.partner_count,
+                        one.steps[i],
+                        one.queue.time(i).to_bits()
+                    ),
+                    (
+                        b.t.to_bits(),
+                        b.partner,
+                        b.partner_count,
+                        many.steps[i],
+                        many.queue.time(i).to_bits()
+                    ),
+                    "disk {i}, {threads} threads"
+                );
+            }
+            let mut serial = one.clone();
+            for _ in 0..20_000 {
+                assert_eq!(serial.next_event(), many.next_event(), "{threads} threads");
+            }
         }
     }
 }

@@ -132,12 +132,15 @@ fn take_sample(engine: &impl Stepper, n: u64, grid: &str) -> EnergySample {
 
 /// A prepared experiment: validated config, initial state drawn, engine built. Preparing
 /// is where bad input and impossible placements are refused, before any file is made.
+/// The engine's first plans are made by [`Simulation::plan`] (or at the start of
+/// [`Simulation::run`]) on the threads the run will use.
 #[derive(Debug, Clone)]
 pub struct Simulation {
     config: Config,
     engine: Engine,
     resumed_from: Option<(ResumedFrom, u64)>,
     threads: usize,
+    planned: bool,
 }
 
 impl Simulation {
@@ -147,9 +150,10 @@ impl Simulation {
         let init = initial_state(config)?;
         Ok(Simulation {
             config: config.clone(),
-            engine: Engine::new(config, &init),
+            engine: Engine::unplanned(config, &init),
             resumed_from: None,
             threads: 1,
+            planned: false,
         })
     }
 
@@ -176,19 +180,35 @@ impl Simulation {
                 ),
             ));
         }
-        let engine = Engine::from_state(config, disks, from.time, from.collisions, dissipated);
+        let engine =
+            Engine::unplanned_from_state(config, disks, from.time, from.collisions, dissipated);
         let index = from.snapshot;
         Ok(Simulation {
             config: config.clone(),
             engine,
             resumed_from: Some((from, index)),
             threads: 1,
+            planned: false,
         })
     }
 
-    /// The engine, before the run (for inspection and tests).
+    /// The engine, before the run (for inspection and tests): its disks are planned only
+    /// once [`Simulation::plan`] has been called.
     pub fn engine(&self) -> &Engine {
         &self.engine
+    }
+
+    /// Makes the engine's first plans (every disk's next collision and crossing), on the
+    /// threads the run will use ([`Simulation::threads`]); the plans are the same on
+    /// any number. [`Simulation::run`] plans first if this was not called.
+    pub fn plan(mut self) -> Self {
+        if !self.planned {
+            self.engine.set_plan_threads(self.threads());
+            self.engine.plan_all();
+            self.engine.set_plan_threads(1);
+            self.planned = true;
+        }
+        self
     }
 
     /// Runs the events on `threads` threads (the parallel engine, whose every output is
@@ -207,11 +227,12 @@ impl Simulation {
 
     /// Runs to the first stop condition; see [`simulate`].
     pub fn run<O: Observer>(self, observer: &mut O, control: &Control) -> Result<RunEnd> {
-        match ParallelEngine::new(self.engine, self.threads) {
+        let this = self.plan();
+        match ParallelEngine::new(this.engine, this.threads) {
             Ok(parallel) => {
-                run_engine(&self.config, parallel, self.resumed_from, observer, control)
+                run_engine(&this.config, parallel, this.resumed_from, observer, control)
             }
-            Err(serial) => run_engine(&self.config, *serial, self.resumed_from, observer, control),
+            Err(serial) => run_engine(&this.config, *serial, this.resumed_from, observer, control),
         }
     }
 }

@@ -152,7 +152,7 @@ fn snapshots_encoded_from_the_engine_equal_the_decoded_form() {
     // Three pieces, the last one short.
     let n = 2 * SNAPSHOT_PIECE + 808;
     let config = small(n as u64, 0.2, Law::PAPER, 5.0, 31);
-    let sim = granlog::run::Simulation::new(&config).unwrap();
+    let sim = granlog::run::Simulation::new(&config).unwrap().plan();
     let mut engine = sim.engine().clone();
     for _ in 0..3000 {
         engine.next_event();

@@ -516,6 +516,7 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
             if cores == 1 { "" } else { "s" }
         ));
     }
+    let sim = sim.plan();
     let first = sim.engine().counters().collisions;
     setup.finish();
     let setup_seconds = started.elapsed().as_secs_f64();

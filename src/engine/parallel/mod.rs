@@ -122,6 +122,9 @@ impl ParallelEngine {
             return Err(Box::new(world));
         }
         let base = world.counters;
+        // A grid review plans every disk afresh while the lanes are stopped: on their
+        // threads' cores.
+        world.set_plan_threads(threads);
         let skips = std::mem::take(&mut world.skips);
         let strips = Arc::new(Strips::new(world.cells.nc, threads));
         let board = Arc::new(Board::new(&vec![Key::NEVER; threads], skips));
@@ -223,6 +226,7 @@ impl ParallelEngine {
                 before: [(u32::MAX, 0); 2],
                 pushed: None,
             })),
+            plan_threads: 1,
         }
     }
 
