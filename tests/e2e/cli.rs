@@ -221,17 +221,21 @@ fn no_record_writes_nothing() {
     assert!(std::fs::read_dir(&dir).unwrap().next().is_none());
 }
 
-/// Starts a long run, sends it `signal` once it is going, and checks that the log it
-/// leaves is finalized, marked interrupted by that signal, and verifies.
+/// Starts a long run, sends it `signal` once it is going (`times` times, 5 ms apart), and
+/// checks that the log it leaves is finalized, marked interrupted by that signal, and
+/// verifies.
 #[cfg(unix)]
-fn signal_finishes_the_log(signal: &str, exit: i32) {
-    let dir = temp_dir(&format!("signal-{signal}"));
+fn signal_finishes_the_log(signal: &str, exit: i32, times: usize) {
+    let dir = temp_dir(&format!("signal-{signal}-{times}"));
     let mut child = start_long_run(&dir, "i.mcap", 2000, 700);
-    let killed = Command::new("kill")
-        .args([&format!("-{signal}"), &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(killed.success());
+    for _ in 0..times {
+        let killed = Command::new("kill")
+            .args([&format!("-{signal}"), &child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(killed.success());
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
     let status = child.wait().unwrap();
     assert_eq!(status.code(), Some(exit));
     let v = info_json("i.mcap", &dir);
@@ -246,13 +250,21 @@ fn signal_finishes_the_log(signal: &str, exit: i32) {
 #[cfg(unix)]
 #[test]
 fn sigint_finishes_the_log() {
-    signal_finishes_the_log("INT", 130);
+    signal_finishes_the_log("INT", 130, 1);
 }
 
 #[cfg(unix)]
 #[test]
 fn sigterm_finishes_the_log() {
-    signal_finishes_the_log("TERM", 143);
+    signal_finishes_the_log("TERM", 143, 1);
+}
+
+/// `timeout -s INT` signals the run and then its process group: two signals at once are
+/// one request (they killed the run, leaving its log unfinished, before).
+#[cfg(unix)]
+#[test]
+fn a_signal_delivered_twice_at_once_finishes_the_log() {
+    signal_finishes_the_log("INT", 130, 2);
 }
 
 #[test]
@@ -436,6 +448,53 @@ fn resume_continues_the_collision_stream_exactly() {
         &dir,
     );
     assert_eq!(o.status.code(), Some(2));
+    // A continuation simulates what the recorded run did: a flag that changes the disks,
+    // the box, T0 or the law is refused (it ran, and wrote overlapping disks, before);
+    // the recorded values themselves pass.
+    for (flags, key) in [
+        (&["--eta", "0.2"][..], "eta"),
+        (&["--t0", "5"], "t0"),
+        (&["--law", "constant", "--eps", "0.9"], "law"),
+        (&["--eps", "0.5"], "law"),
+        (&["--n", "5000"], "n"),
+        (&["--seed", "4"], "seed"),
+    ] {
+        let base = [
+            "run",
+            "--resume",
+            "half.mcap",
+            "--out",
+            "z.mcap",
+            "--until-cpp",
+            "150",
+        ];
+        let o = granlog(&[&base[..], flags].concat(), &dir);
+        assert_refused(&o, key);
+        assert!(
+            stderr(&o).contains(&format!("whose {key} is")) && stderr(&o).contains("--from"),
+            "{key}: {}",
+            stderr(&o)
+        );
+        assert!(!dir.join("z.mcap").exists(), "{key}: a log was written");
+    }
+    let o = granlog(
+        &[
+            "run",
+            "--resume",
+            "half.mcap",
+            "--out",
+            "z.mcap",
+            "--until-cpp",
+            "150",
+            "--eta",
+            "0.02",
+            "--seed",
+            "3",
+            "-q",
+        ],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
 }
 
 #[test]

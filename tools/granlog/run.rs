@@ -1,7 +1,7 @@
 //! `granlog run`: build the config from defaults, a file and flags; simulate; record.
 
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -271,6 +271,39 @@ fn config_of_log(log: &std::path::Path) -> Result<Config> {
     config.ok_or_else(|| Error::bad_log(log, "no /run start message with a config"))
 }
 
+/// A continuation is the recorded run's: `--resume` refuses a flag that changes what
+/// the recorded run simulates (`recorded`, the log's config, against `asked`) — the
+/// disks, the box, T0 (the theory's scale) or the law. Stops and recording may change.
+fn refuse_other_physics(log: &Path, recorded: &Config, asked: &Config) -> Result<()> {
+    let changed: Vec<(&str, String, String)> = [
+        ("seed", recorded.seed.to_string(), asked.seed.to_string()),
+        ("n", recorded.n.to_string(), asked.n.to_string()),
+        ("eta", recorded.eta.to_string(), asked.eta.to_string()),
+        ("t0", recorded.t0.to_string(), asked.t0.to_string()),
+        (
+            "law",
+            recorded.restitution.describe(),
+            asked.restitution.describe(),
+        ),
+    ]
+    .into_iter()
+    .filter(|(_, a, b)| a != b)
+    .collect();
+    match changed.first() {
+        None => Ok(()),
+        Some((key, was, now)) => Err(Error::config(
+            key,
+            format!(
+                "--resume continues the run recorded in {}, whose {key} is {was}: it cannot \
+                 become {now} (a continuation simulates what the recorded run did; --from {} \
+                 reruns that experiment from t = 0 with other values)",
+                log.display(),
+                log.display()
+            ),
+        )),
+    }
+}
+
 /// The config: defaults (or a log's), then the file, then the flags.
 fn build_config(args: &RunArgs) -> Result<Config> {
     let mut c = match (&args.config, args.from.as_ref().or(args.resume.as_ref())) {
@@ -278,6 +311,7 @@ fn build_config(args: &RunArgs) -> Result<Config> {
         (Some(path), None) => Config::from_file(path)?,
         (None, None) => Config::default(),
     };
+    let recorded = c.clone();
     if let Some(v) = args.seed {
         c.seed = v;
     }
@@ -291,6 +325,9 @@ fn build_config(args: &RunArgs) -> Result<Config> {
         c.t0 = v;
     }
     c.restitution = law_from_args(args, c.restitution)?;
+    if let Some(log) = &args.resume {
+        refuse_other_physics(log, &recorded, &c)?;
+    }
     if args.resume.is_some()
         && (args.until_cpp.is_some() || args.until_time.is_some() || args.t_floor.is_some())
     {
@@ -426,7 +463,10 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
         check_every: args.check_every,
         ..Control::default()
     };
-    install_signal_handlers(&control);
+    install_signal_handlers(
+        &control,
+        output.as_ref().map(|o| o.writing_to().to_path_buf()),
+    );
     let setup = SetupWatch::start(&control, output.as_ref().map(|o| o.writing_to()));
     let started = Instant::now();
     let sim = match &args.resume {
@@ -609,20 +649,47 @@ impl SetupWatch {
     }
 }
 
-/// SIGINT and SIGTERM end the run cleanly, with a finalized log (a second one kills at
-/// once). If a handler cannot be installed the run still works; the signal then acts as
-/// usual. (SIGXFSZ is caught by `main`, for every command.)
-fn install_signal_handlers(control: &Control) {
+/// SIGINT and SIGTERM set the run's interrupt flag (it finishes its log at the next
+/// poll). A second signal kills the run at once, with a line naming the unfinished log,
+/// unless it comes within [`SECOND_SIGNAL_AFTER`] of the first: `timeout -s INT` (and a
+/// shell's job control) deliver one signal to the process and again to its group, which
+/// is one request, not two. If a handler cannot be installed the run still works; the
+/// signal then acts as usual. (SIGXFSZ is caught by `main`, for every command.)
+fn install_signal_handlers(control: &Control, log: Option<PathBuf>) {
     use signal_hook::consts::{SIGINT, SIGTERM};
-    use signal_hook::flag;
-    use std::sync::atomic::AtomicBool;
-    let asked = Arc::new(AtomicBool::new(false));
     for sig in [SIGINT, SIGTERM] {
-        let _ = flag::register_conditional_shutdown(sig, 128 + sig, Arc::clone(&asked));
-        let _ = flag::register(sig, Arc::clone(&asked));
-        let _ = flag::register_usize(sig, Arc::clone(&control.interrupt), sig as usize);
+        let _ =
+            signal_hook::flag::register_usize(sig, Arc::clone(&control.interrupt), sig as usize);
     }
+    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM]) else {
+        return;
+    };
+    std::thread::spawn(move || {
+        let mut first: Option<Instant> = None;
+        for sig in signals.forever() {
+            match first {
+                None => first = Some(Instant::now()),
+                Some(at) if at.elapsed() < SECOND_SIGNAL_AFTER => {}
+                Some(_) => {
+                    let left = log.as_ref().map_or(String::new(), |p| {
+                        format!(
+                            ": {} is left unfinished (`granlog recover {}` makes a finalized \
+                             log of what it holds)",
+                            p.display(),
+                            p.display()
+                        )
+                    });
+                    eprintln!("granlog: killed by a second signal{left}");
+                    std::process::exit(128 + sig);
+                }
+            }
+        }
+    });
 }
+
+/// A second SIGINT or SIGTERM sooner than this after the first is taken for the same
+/// request (see [`install_signal_handlers`]).
+const SECOND_SIGNAL_AFTER: std::time::Duration = std::time::Duration::from_secs(1);
 
 /// Peak resident memory of this process in bytes (Linux), if known.
 fn peak_rss() -> Option<u64> {
