@@ -45,7 +45,13 @@ struct CollapseWatch {
     window: u64,
     c0: u64,
     t0: f64,
+    /// (collisions, time) every [`MARKS_PER_WINDOW`]-th of a window, the last window's
+    /// worth: where the end of a run finds the time its last collisions took.
+    marks: std::collections::VecDeque<(u64, f64)>,
 }
+
+/// Marks [`CollapseWatch`] keeps per window.
+const MARKS_PER_WINDOW: u64 = 64;
 
 impl CollapseWatch {
     fn new(n: u64, c0: u64, t0: f64) -> Self {
@@ -53,11 +59,22 @@ impl CollapseWatch {
             window: (COLLAPSE_WINDOW_PER_DISK * n).max(100_000),
             c0,
             t0,
+            marks: std::collections::VecDeque::from([(c0, t0)]),
         }
     }
 
     /// Whether the last window of collisions took far less time than Enskog predicts.
     fn collapsed(&mut self, config: &Config, c: u64, t: f64, temperature: f64) -> bool {
+        if self
+            .marks
+            .back()
+            .is_some_and(|m| (c - m.0) * MARKS_PER_WINDOW >= self.window)
+        {
+            self.marks.push_back((c, t));
+            while self.marks.front().is_some_and(|m| c - m.0 > self.window) {
+                self.marks.pop_front();
+            }
+        }
         if c - self.c0 < self.window {
             return false;
         }
@@ -67,23 +84,29 @@ impl CollapseWatch {
         collapsed
     }
 
-    /// At the end of a run stopped for another reason: whether the collisions since the
-    /// last window (at least a quarter of one) ran away from time as a collapse does — a
-    /// run stopped by its target in the middle of a collapse ([`Self::collapsed`] would
-    /// have seen it at the window's end) — told as a warning line.
+    /// At the end of a run stopped for another reason: whether its last collisions (a
+    /// quarter of a window or more, from the latest mark that far back) ran away from
+    /// time as a collapse does — a run stopped by its target in the middle of a
+    /// collapse ([`Self::collapsed`] would have seen it at the window's end) — told as a
+    /// warning line.
     fn under_way(&self, config: &Config, c: u64, t: f64, temperature: f64) -> Option<String> {
-        if (c - self.c0) * 4 < self.window {
-            return None;
-        }
-        let expected = Self::runs_away(config, c - self.c0, t - self.t0, temperature)?;
+        let &(mc, mt) = self
+            .marks
+            .iter()
+            .rev()
+            .find(|m| (c - m.0) * 4 >= self.window)?;
+        let expected = Self::runs_away(config, c - mc, t - mt, temperature)?;
+        let took = match t - mt {
+            0.0 => "no simulated time (t did not move)".to_string(),
+            dt => format!("{dt:.3e} of simulated time"),
+        };
         Some(format!(
             "an inelastic collapse was under way when the run stopped: at least its last {} \
-             collisions (2C/N = {:.1}) took {:.3e} of simulated time, where the Enskog \
-             collision frequency gives {:.3e}; a longer run would stop with \
-             inelastic_collapse (use the TC model, --tc, or a larger eps)",
-            c - self.c0,
-            2.0 * (c - self.c0) as f64 / config.n as f64,
-            t - self.t0,
+             collisions (2C/N = {:.1}) took {took}, where the Enskog collision frequency \
+             gives {:.3e}; a longer run would stop with inelastic_collapse (use the TC \
+             model, --tc, or a larger eps)",
+            c - mc,
+            2.0 * (c - mc) as f64 / config.n as f64,
             expected
         ))
     }

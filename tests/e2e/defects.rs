@@ -683,6 +683,30 @@ fn a_run_that_reaches_its_target_in_the_middle_of_a_collapse_says_so() {
         out.contains(": an inelastic collapse was under way when the run stopped"),
         "{out}"
     );
+    // ε = 0.1, N = 1000: the collapse begins within the watch's first window and the
+    // target (100 collisions per particle, 2C/N from 0.6 to 100 in the last 0.03 of
+    // time) comes before its end. It was not warned about: the span looked at began at
+    // t = 0, whose ordinary collisions hid the collapse.
+    let o = granlog(
+        &[
+            "run",
+            "--out",
+            "early.mcap",
+            "--law",
+            "constant",
+            "--eps",
+            "0.1",
+            "--eta",
+            "0.4",
+            "--n",
+            "1000",
+            "--until-cpp",
+            "100",
+        ],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(warned(&info_json("early.mcap", &dir)), "{}", stderr(&o));
     // A gas that cools without collapsing (ε = 0.9) is not warned about.
     let o = granlog(
         &[
