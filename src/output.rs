@@ -13,6 +13,25 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 
+/// Makes the directory `dir` (and its parents) for outputs named by the argument
+/// `flag`; a file already at that path is refused in one line naming it (the operating
+/// system's words were "File exists").
+pub fn make_dir(dir: &Path, flag: &str) -> Result<()> {
+    if dir.exists() && !dir.is_dir() {
+        return Err(Error::argument(
+            flag,
+            format!(
+                "{} is a file, not a directory: give a directory to write the files into",
+                dir.display()
+            ),
+        ));
+    }
+    std::fs::create_dir_all(dir).map_err(|error| Error::Io {
+        path: dir.to_path_buf(),
+        error,
+    })
+}
+
 /// What happens to the partial file if the output is dropped without [`Output::commit`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum OnFailure {
@@ -233,6 +252,22 @@ mod tests {
         let _ = std::fs::remove_dir_all(&d);
         std::fs::create_dir_all(&d).unwrap();
         d
+    }
+
+    #[test]
+    fn a_directory_is_made_and_a_file_in_its_place_refused() {
+        let d = dir("make-dir");
+        let deep = d.join("a").join("b");
+        make_dir(&deep, "out").unwrap();
+        assert!(deep.is_dir());
+        make_dir(&deep, "out").unwrap();
+        let file = d.join("f");
+        std::fs::write(&file, "x").unwrap();
+        let e = make_dir(&file, "csv").unwrap_err().to_string();
+        assert!(
+            e.contains("--csv") && e.contains("is a file, not a directory"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -1381,10 +1381,7 @@ pub fn render_log(
     size: u32,
 ) -> Result<Rendered> {
     ensure_font()?;
-    std::fs::create_dir_all(dir).map_err(|error| Error::Io {
-        path: dir.to_path_buf(),
-        error,
-    })?;
+    crate::output::make_dir(dir, "out")?;
     let scene = Scene::new(stats);
     let montage = match plan.tiles {
         0 => None,

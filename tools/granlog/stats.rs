@@ -293,14 +293,7 @@ pub fn render_stats(path: &Path, s: &Stats) -> String {
 }
 
 fn write_csv(dir: &Path, s: &Stats) -> Result<()> {
-    let io = |path: &Path| {
-        let path = path.to_path_buf();
-        move |error| Error::Io {
-            path: path.clone(),
-            error,
-        }
-    };
-    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    granlog::output::make_dir(dir, "csv")?;
     let f = |x: Option<f64>| x.map_or(String::new(), |v| format!("{v:?}"));
     let mut files: Vec<(&str, String)> = Vec::new();
     let mut t = String::from("t,cpp,temperature,haff,ode,late_time\n");
