@@ -304,6 +304,8 @@ struct Records {
 struct Side {
     config: Option<crate::config::Config>,
     resolver: Option<Resolver>,
+    /// The log's format version, from its start message (0 before it).
+    format: u64,
 }
 
 impl Side {
@@ -312,6 +314,7 @@ impl Side {
             self.config = v
                 .get("config")
                 .and_then(|c| serde_json::from_value(c.clone()).ok());
+            self.format = v.get("format_version").and_then(Value::as_u64).unwrap_or(0);
         }
     }
 
@@ -331,13 +334,14 @@ impl Side {
     }
 }
 
-/// Counts a difference in the log or publish times of two matched messages.
+/// Counts a difference in the log or publish times of two matched messages, of logs of
+/// the format versions `formats`.
 fn compare_times(
     report: &mut DiffReport,
     options: &DiffOptions,
     what: &dyn Fn() -> String,
-    a: (u64, u64),
-    b: (u64, u64),
+    (a, b): ((u64, u64), (u64, u64)),
+    formats: (u64, u64),
 ) {
     let (log, publish) = (
         !options.ignore.contains("log_time") && a.0 != b.0,
@@ -346,16 +350,25 @@ fn compare_times(
     if log || publish {
         report.differing_times.0 += 1;
         report.differing_times.1.get_or_insert_with(|| {
+            let (ta, tb) = (|v| time_text(v, formats.0), |v| time_text(v, formats.1));
             format!(
-                "{}: MCAP log_time {} vs {}, publish_time {} vs {} (raw: the bits of t from \
-                 format 4 on, nanoseconds before)",
+                "{}: MCAP log_time {} vs {}, publish_time {} vs {}",
                 what(),
-                a.0,
-                b.0,
-                a.1,
-                b.1
+                ta(a.0),
+                tb(b.0),
+                ta(a.1),
+                tb(b.1)
             )
         });
+    }
+}
+
+/// An MCAP message time as the simulated time it stands for in a log of format
+/// `format` (from 4 on the bits of t, before nanoseconds; 0: not known, the raw value).
+fn time_text(v: u64, format: u64) -> String {
+    match format {
+        0 => format!("{v} (raw)"),
+        f => format!("t = {:?}", crate::log::format::time_of_log_time(v, f)),
     }
 }
 
@@ -449,8 +462,8 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                             &mut report,
                             options,
                             &|| "/run message".into(),
-                            (ma.log_time, ma.publish_time),
-                            times_b,
+                            ((ma.log_time, ma.publish_time), times_b),
+                            (side_a.format, side_b.format),
                         );
                     }
                     // Keys under the message's type: start.config.seed, end.t, …
@@ -570,8 +583,8 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                         &mut report,
                         options,
                         &|| format!("collision batch from record {}", bb.first_index),
-                        ra.times,
-                        times_b,
+                        (ra.times, times_b),
+                        (side_a.format, side_b.format),
                     );
                 }
             }
@@ -600,8 +613,8 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                         &mut report,
                         options,
                         &|| format!("energy sample at t = {}", sa.t),
-                        (ma.log_time, ma.publish_time),
-                        times_b,
+                        ((ma.log_time, ma.publish_time), times_b),
+                        (side_a.format, side_b.format),
                     );
                     let o = match report.continuation {
                         Some(_) => &continued_samples,
@@ -661,8 +674,8 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                         &mut report,
                         options,
                         &|| format!("snapshot {}", sa.index),
-                        (ma.log_time, ma.publish_time),
-                        times_b,
+                        ((ma.log_time, ma.publish_time), times_b),
+                        (side_a.format, side_b.format),
                     );
                     let o = match report.continuation {
                         Some(_) => &continued_snapshots,

@@ -353,7 +353,11 @@ fn diff_at_zero_tolerance_tells_minus_zero_from_zero_and_compares_message_times(
         "{}",
         String::from_utf8_lossy(&o.stdout)
     );
-    assert!(String::from_utf8_lossy(&o.stdout).contains("differs in log or publish time"));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("differs in log or publish time"), "{out}");
+    // Told as the times they stand for (format 4: t's bits), the first sample's t = 0
+    // against the next number after it, not as raw bit patterns.
+    assert!(out.contains("MCAP log_time t = 0.0 vs t = 5e-324"), "{out}");
     let o = granlog(&["diff", "a.mcap", "d.mcap", "--ignore", "log_time"], &dir);
     assert_eq!(
         o.status.code(),
