@@ -66,6 +66,17 @@ impl RecoverReport {
     pub fn lost(&self) -> String {
         let kept = self.first_collision + self.collisions;
         let left_out = self.readable_collisions - self.collisions;
+        if !self.end_written
+            && self.mismatch.is_none()
+            && left_out + self.samples_dropped + self.snapshots_dropped == 0
+        {
+            // The run's end message is written after all its data: the damage lies past it.
+            return format!(
+                "nothing of the run: all it recorded, up to its own end message (t = {}), was \
+                 there",
+                self.last_time
+            );
+        }
         let mut s = format!("everything after collision {kept} (t = {})", self.last_time);
         if left_out + self.samples_dropped + self.snapshots_dropped > 0 {
             s += &format!(

@@ -193,6 +193,54 @@ fn a_killed_run_is_recovered() {
     assert_eq!(o.status.code(), Some(2), "an existing output needs --force");
 }
 
+/// A finished log cut only in its summary (its end message read) loses nothing of the
+/// run, and `recover` says so (it said "lost: everything after collision N", N all of
+/// them).
+#[test]
+fn a_log_cut_in_its_summary_is_recovered_with_nothing_lost() {
+    let dir = temp_dir("cut-summary");
+    let o = granlog(
+        &[
+            "run",
+            "--out",
+            "w.mcap",
+            "--n",
+            "300",
+            "--until-cpp",
+            "20",
+            "-q",
+        ],
+        &dir,
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let bytes = std::fs::read(dir.join("w.mcap")).unwrap();
+    std::fs::write(dir.join("cut.mcap"), &bytes[..bytes.len() - 200]).unwrap();
+    let o = granlog(&["recover", "cut.mcap", "r.mcap"], &dir);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("lost: nothing of the run: all it recorded, up to its own end message"),
+        "{out}"
+    );
+    let o = granlog(&["diff", "w.mcap", "r.mcap"], &dir);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+}
+
 /// A file-size limit (as a full disk would) stops the recorder mid-run: one clear line,
 /// exit 2, and what was written before stays readable and recoverable.
 #[cfg(target_os = "linux")]
