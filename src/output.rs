@@ -13,6 +13,14 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 
+/// Whether another program is writing `path` now: it holds the lock an [`Output`] takes
+/// (a run's `NAME.partial` while the run goes on). False where that cannot be told.
+pub fn being_written(path: &Path) -> bool {
+    File::open(path)
+        .map(|f| matches!(f.try_lock_shared(), Err(std::fs::TryLockError::WouldBlock)))
+        .unwrap_or(false)
+}
+
 /// Makes the directory `dir` (and its parents) for outputs named by the argument
 /// `flag`; a file already at that path is refused in one line naming it (the operating
 /// system's words were "File exists").
@@ -252,6 +260,17 @@ mod tests {
         let _ = std::fs::remove_dir_all(&d);
         std::fs::create_dir_all(&d).unwrap();
         d
+    }
+
+    #[test]
+    fn a_file_being_written_is_told_from_one_left_behind() {
+        let d = dir("being-written");
+        let path = d.join("x.log");
+        let out = Output::create(&path, false, OnFailure::Keep).unwrap();
+        assert!(being_written(&partial_path(&path)));
+        drop(out);
+        assert!(!being_written(&partial_path(&path)));
+        assert!(!being_written(&d.join("missing")));
     }
 
     #[test]

@@ -104,6 +104,16 @@ impl RecoverReport {
 /// it. A log that is complete and verifies is left alone ([`Recovery::AlreadyComplete`]).
 pub fn recover(input: &Path, output: &Path, force: bool) -> Result<Recovery> {
     crate::log::refuse_same_file(input, output, "the recovered log", "OUTPUT")?;
+    if crate::output::being_written(input) {
+        return Err(Error::argument(
+            "INPUT",
+            format!(
+                "another program (a run still going) is writing {}: recover a log once its \
+                 writer has stopped (Ctrl-C or SIGTERM makes a run finalize its log itself)",
+                input.display()
+            ),
+        ));
+    }
     // A log without collision records has nothing to replay: its samples and snapshots
     // are kept as they are ([`recover_without_records`]).
     let head = read_log(input, |m| {

@@ -6,7 +6,7 @@ use std::path::Path;
 use std::process::Command;
 
 use crate::common::{
-    granlog, info_json, record, rewrite_messages, small, start_long_run, temp_dir,
+    assert_refused, granlog, info_json, record, rewrite_messages, small, start_long_run, temp_dir,
 };
 use granlog::analysis::verify::verify_log;
 use granlog::log::{read_log, Flow};
@@ -191,6 +191,38 @@ fn a_killed_run_is_recovered() {
     assert_eq!(o.status.code(), Some(2));
     let o = granlog(&["recover", "k.mcap", "r.mcap"], &dir);
     assert_eq!(o.status.code(), Some(2), "an existing output needs --force");
+}
+
+/// A log a run is still writing is told as such by `info` (not as a damaged one whose
+/// writer stopped), and `recover` refuses it.
+#[cfg(unix)]
+#[test]
+fn a_log_being_written_is_told_and_not_recovered() {
+    let dir = temp_dir("being-written");
+    let mut child = start_long_run(&dir, "live.mcap", 1000, 900);
+    let v = info_json("live.mcap.partial", &dir);
+    let o = granlog(&["recover", "live.mcap.partial", "r.mcap"], &dir);
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert_eq!(v["being_written"], true, "{v}");
+    assert!(
+        v["status"].as_str().unwrap().starts_with("BEING WRITTEN"),
+        "{v}"
+    );
+    assert_refused(&o, "recover of a log being written");
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("is writing live.mcap.partial"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(!dir.join("r.mcap").exists());
+    // Once its writer is gone it is an unfinished log like any other.
+    let v = info_json("live.mcap.partial", &dir);
+    assert_eq!(v["being_written"], false, "{v}");
+    assert!(
+        v["status"].as_str().unwrap().starts_with("NOT FINALIZED"),
+        "{v}"
+    );
 }
 
 /// A finished log cut only in its summary (its end message read) loses nothing of the

@@ -41,6 +41,14 @@ pub fn info(args: InfoArgs) -> Result<Outcome> {
 }
 
 fn status(s: &LogSummary) -> String {
+    if !s.finalized && granlog::output::being_written(&s.path) {
+        // A run still going: its open chunk is not in the file yet, which is no damage.
+        return format!(
+            "BEING WRITTEN: another program (a run still going) is writing it; read up to \
+             byte {} of it as it is now",
+            s.bytes
+        );
+    }
     match (&s.damage, s.finalized, &s.end) {
         (None, true, Some(end)) => format!("complete (finalized; run ended: {})", end.stop_reason),
         (None, true, None) => "finalized, but the run's end message is missing".into(),
@@ -57,6 +65,7 @@ fn to_json(s: &LogSummary) -> Value {
         "bytes": s.bytes,
         "status": status(s),
         "finalized": s.finalized,
+        "being_written": !s.finalized && granlog::output::being_written(&s.path),
         "complete": s.complete(),
         "damage": s.damage,
         "library": s.library,
