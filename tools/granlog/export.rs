@@ -16,7 +16,7 @@ use crate::Outcome;
 enum Format {
     /// Extended XYZ, one frame per state (OVITO, ASE).
     Xyz,
-    /// One state as plain CSV id,x,y,vx,vy, with FILE.json beside it saying what it is.
+    /// One state as plain CSV id,x,y,vx,vy, with NAME.json beside NAME.csv saying what it is.
     Csv,
     /// A companion MCAP for Foxglove: disks, T(t), collision rates, notes.
     Foxglove,
@@ -130,8 +130,9 @@ pub fn export(args: ExportArgs) -> Result<Outcome> {
     let summary = match args.format {
         Format::Xyz => {
             let mut w = BufWriter::new(output.file());
+            let snapshots = args.at.is_empty();
             let n = for_each_frame(&args.log, &frames, |config, snap| {
-                xyz::write_frame(&mut w, config, snap).map_err(io(&output))
+                xyz::write_frame(&mut w, config, snap, snapshots).map_err(io(&output))
             })?;
             w.flush().map_err(io(&output))?;
             format!("{} of extended XYZ", crate::plural(n, "frame"))

@@ -14,16 +14,27 @@ use crate::physics::theory::box_length;
 /// The per-disk columns, in OVITO's and ASE's names.
 pub const PROPERTIES: &str = "species:S:1:pos:R:3:velo:R:3:id:I:1:radius:R:1";
 
-/// Writes one frame.
-pub fn write_frame(w: &mut impl Write, config: &Config, snap: &Snapshot) -> std::io::Result<()> {
+/// Writes one frame: of a recorded snapshot (`snapshot`: its index on the comment line)
+/// or of a state rebuilt at some time (no index).
+pub fn write_frame(
+    w: &mut impl Write,
+    config: &Config,
+    snap: &Snapshot,
+    snapshot: bool,
+) -> std::io::Result<()> {
     let l = box_length(config.n, config.eta, config.sigma);
     let s = config.sigma;
+    let index = if snapshot {
+        format!(" index={}", snap.index)
+    } else {
+        String::new()
+    };
     writeln!(w, "{}", snap.len())?;
     writeln!(
         w,
         "Lattice=\"{l:?} 0.0 0.0 0.0 {l:?} 0.0 0.0 0.0 {s:?}\" Properties={PROPERTIES} \
-         Time={:?} collisions={} index={} pbc=\"T T F\"",
-        snap.time, snap.collisions, snap.index
+         Time={:?} collisions={}{index} pbc=\"T T F\"",
+        snap.time, snap.collisions
     )?;
     let r = 0.5 * s;
     for k in 0..snap.len() {
@@ -60,7 +71,7 @@ mod tests {
             n_coll: vec![0; 2],
         };
         let mut out = Vec::new();
-        write_frame(&mut out, &config, &snap).unwrap();
+        write_frame(&mut out, &config, &snap, true).unwrap();
         let text = String::from_utf8(out).unwrap();
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines[0], "2");
@@ -79,5 +90,15 @@ mod tests {
             assert_eq!(num(5), snap.vy[k].to_bits());
             assert_eq!(f[7], k.to_string());
         }
+        assert!(lines[1].contains(" index=3 "), "{}", lines[1]);
+        // A state rebuilt at a time is no snapshot: no index.
+        let mut out = Vec::new();
+        write_frame(&mut out, &config, &snap, false).unwrap();
+        let text = String::from_utf8(out).unwrap();
+        let comment = text.lines().nth(1).unwrap();
+        assert!(
+            !comment.contains("index=") && comment.contains("collisions="),
+            "{comment}"
+        );
     }
 }
