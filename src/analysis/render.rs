@@ -183,6 +183,13 @@ pub fn plan_render(stats: &Stats, options: &RenderOptions) -> Result<Plan> {
     if pictures.is_empty() {
         warnings.push("the log holds no snapshot: no pictures of the disks drawn".into());
     }
+    if !stats.snapshots.is_empty() && stats.snapshots.iter().all(|x| x.cpp == 0.0) {
+        warnings.push(
+            "the log holds no snapshot after the initial one: clustering.png has nothing to \
+             plot against 2C/N (the initial state's values are its dashed lines)"
+                .into(),
+        );
+    }
     if stats.config.t0 == 0.0 {
         warnings.push(
             "the disks are at rest (T0 = 0): temperature.png and velocity.png have nothing \

@@ -630,6 +630,12 @@ fn disks_at_rest_end_the_run_at_once() {
         "{}",
         stderr(&o)
     );
+    // Nor has the clustering plot a snapshot past 2C/N = 0 to draw.
+    assert!(
+        stderr(&o).contains("no snapshot after the initial one: clustering.png has nothing"),
+        "{}",
+        stderr(&o)
+    );
     assert!(dir.join("fig/snapshot_0000.png").exists());
     // Nor does the run's summary give bytes per collision for no collisions.
     let o = granlog(
