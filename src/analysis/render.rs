@@ -183,6 +183,13 @@ pub fn plan_render(stats: &Stats, options: &RenderOptions) -> Result<Plan> {
     if pictures.is_empty() {
         warnings.push("the log holds no snapshot: no pictures of the disks drawn".into());
     }
+    if stats.config.t0 > 0.0 && stats.temperature.iter().all(|p| p.t <= 0.0) {
+        warnings.push(
+            "the log holds no energy sample after t = 0: temperature.png has nothing to plot \
+             (t = 0 has no place on its log axis)"
+                .into(),
+        );
+    }
     if !stats.snapshots.is_empty() && stats.snapshots.iter().all(|x| x.cpp == 0.0) {
         warnings.push(
             "the log holds no snapshot after the initial one: clustering.png has nothing to \

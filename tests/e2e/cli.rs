@@ -443,6 +443,30 @@ fn resume_continues_the_collision_stream_exactly() {
     );
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("already at"), "{}", stderr(&o));
+    // A temperature floor the last snapshot is already below: refused alike (it ran one
+    // collision and stopped).
+    let o = granlog(
+        &[
+            "run",
+            "--resume",
+            "half.mcap",
+            "--out",
+            "x.mcap",
+            "--until-cpp",
+            "150",
+            "--t-floor",
+            "0.9",
+            "-q",
+        ],
+        &dir,
+    );
+    assert_refused(&o, "a floor already reached");
+    assert!(
+        stderr(&o).contains("at or past the stop t_floor = 0.9"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!dir.join("x.mcap").exists());
     let o = granlog(
         &["run", "--resume", "missing.mcap", "--out", "y.mcap", "-q"],
         &dir,

@@ -486,9 +486,24 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
                 ));
             }
             let cpp = 2.0 * snap.collisions as f64 / config.n as f64;
-            let met = match (config.stop.until_cpp, config.stop.until_time) {
-                (Some(x), _) if x <= cpp => Some(format!("until_cpp = {x}")),
-                (_, Some(t)) if t <= snap.time => Some(format!("until_time = {t}")),
+            // T = m Σ v² / (2N) of the snapshot's state, as the run's floor test reads it.
+            let kinetic: f64 = snap
+                .vx
+                .iter()
+                .zip(&snap.vy)
+                .map(|(a, b)| a * a + b * b)
+                .sum();
+            let temperature = 0.5 * config.mass * kinetic / config.n as f64;
+            let met = match (
+                config.stop.until_cpp,
+                config.stop.until_time,
+                config.stop.t_floor,
+            ) {
+                (Some(x), _, _) if x <= cpp => Some(format!("until_cpp = {x}")),
+                (_, Some(t), _) if t <= snap.time => Some(format!("until_time = {t}")),
+                (_, _, Some(f)) if temperature < f => Some(format!(
+                    "t_floor = {f} (its temperature is {temperature:.6e})"
+                )),
                 _ => None,
             };
             if let Some(met) = met {
@@ -496,8 +511,9 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
                     "stop",
                     format!(
                         "the log's last snapshot is already at t = {}, {cpp} collisions per \
-                         particle, past the stop {met}: give a later one (e.g. --until-cpp {}; \
-                         with --resume the stop flags given replace all the recorded ones)",
+                         particle, at or past the stop {met}: give another stop (e.g. \
+                         --until-cpp {}; with --resume the stop flags given replace all the \
+                         recorded ones)",
                         snap.time,
                         2.0 * cpp.max(1.0)
                     ),
