@@ -252,6 +252,17 @@ impl Snapshot {
         self.vx.is_empty()
     }
 
+    /// The kinetic temperature of its disks of mass `mass`, T = m Σ v² / (2N).
+    pub fn temperature(&self, mass: f64) -> f64 {
+        let sum: f64 = self
+            .vx
+            .iter()
+            .zip(&self.vy)
+            .map(|(a, b)| a * a + b * b)
+            .sum();
+        mass * sum / (2.0 * self.len() as f64)
+    }
+
     /// The reference states recorded in the snapshot, by disk id.
     pub fn disks(&self) -> Vec<DiskState> {
         (0..self.len())

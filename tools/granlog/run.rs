@@ -486,14 +486,7 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
                 ));
             }
             let cpp = 2.0 * snap.collisions as f64 / config.n as f64;
-            // T = m Σ v² / (2N) of the snapshot's state, as the run's floor test reads it.
-            let kinetic: f64 = snap
-                .vx
-                .iter()
-                .zip(&snap.vy)
-                .map(|(a, b)| a * a + b * b)
-                .sum();
-            let temperature = 0.5 * config.mass * kinetic / config.n as f64;
+            let temperature = snap.temperature(config.mass);
             let met = match (
                 config.stop.until_cpp,
                 config.stop.until_time,

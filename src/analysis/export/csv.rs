@@ -27,12 +27,6 @@ pub fn write_state(w: &mut impl Write, snap: &Snapshot) -> std::io::Result<()> {
 /// T = m Σ v² / (2N), as one JSON object.
 pub fn metadata(log: &str, config: &Config, snap: &Snapshot, snapshot: bool) -> serde_json::Value {
     let n = snap.len();
-    let kinetic: f64 = snap
-        .vx
-        .iter()
-        .zip(&snap.vy)
-        .map(|(a, b)| a * a + b * b)
-        .sum();
     serde_json::json!({
         "log": log,
         "t": snap.time,
@@ -42,7 +36,7 @@ pub fn metadata(log: &str, config: &Config, snap: &Snapshot, snapshot: bool) -> 
         "box_length": box_length(config.n, config.eta, config.sigma),
         "sigma": config.sigma,
         "mass": config.mass,
-        "temperature": config.mass * kinetic / (2.0 * n as f64),
+        "temperature": snap.temperature(config.mass),
         "columns": {"id": "disk id", "x": "x at t, wrapped into [0, L) [sigma]",
                     "y": "y at t, wrapped into [0, L) [sigma]",
                     "vx": "velocity x [sqrt(T0/m)]", "vy": "velocity y [sqrt(T0/m)]"},
