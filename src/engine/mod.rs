@@ -647,7 +647,9 @@ impl Engine {
 
     /// The plans of the disks `range` (each disk's best collision, next crossing time
     /// and step, as [`Engine::predict`] makes them) and the cells scanned and disks
-    /// found, without filing them.
+    /// found, without filing them. The steps are `predict`'s (`block`, `scan_cells`,
+    /// `schedule_disk`) on `&self`; the test `plans_on_threads_are_the_plans_of_one`
+    /// holds the two equal, bit for bit.
     fn plans(&self, range: std::ops::Range<usize>) -> Plans {
         let mut out = Plans {
             plans: Vec::with_capacity(range.len()),
