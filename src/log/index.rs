@@ -37,7 +37,7 @@ impl LogIndex {
             path: path.to_path_buf(),
             error,
         };
-        let mut file = File::open(path).map_err(io)?;
+        let mut file = super::open_log(path)?;
         let bytes = file.metadata().map_err(io)?.len();
         let limits = Limits {
             file: bytes,

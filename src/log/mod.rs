@@ -42,6 +42,32 @@ fn same_inode(_: &std::fs::Metadata, _: &std::fs::Metadata) -> bool {
     false
 }
 
+/// Opens the log at `path` for reading. A log that does not exist where its unfinished
+/// `NAME.partial` does (a run still writing it, or one killed before it finished) is
+/// said so, with the name to give instead.
+pub fn open_log(path: &std::path::Path) -> crate::Result<std::fs::File> {
+    std::fs::File::open(path).map_err(|error| {
+        let partial = crate::output::partial_path(path);
+        let error = if error.kind() == std::io::ErrorKind::NotFound && partial.is_file() {
+            std::io::Error::new(
+                error.kind(),
+                format!(
+                    "no such file, but {} is beside it: the log of a run still writing it, or \
+                     of one that did not finish (`granlog info {}`)",
+                    partial.display(),
+                    partial.display()
+                ),
+            )
+        } else {
+            error
+        };
+        crate::Error::Io {
+            path: path.to_path_buf(),
+            error,
+        }
+    })
+}
+
 /// Refuses an `output` that is the file `input` (see [`same_file`]); `what` names the
 /// output in the message, `arg` the argument that gave it (`out` for `--out`, or a
 /// positional argument's name in capitals, such as `OUTPUT`).

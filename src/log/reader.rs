@@ -5,7 +5,6 @@
 //! says so.
 
 use std::collections::BTreeMap;
-use std::fs::File;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
@@ -188,7 +187,7 @@ pub fn read_log(path: &Path, visit: impl FnMut(&LogMessage) -> Result<Flow>) -> 
         path: path.to_path_buf(),
         error,
     };
-    let file = File::open(path).map_err(io)?;
+    let file = super::open_log(path)?;
     let meta = file.metadata().map_err(io)?;
     if meta.is_dir() {
         return Err(Error::bad_log(path, "a directory, not a file"));

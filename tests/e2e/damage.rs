@@ -139,6 +139,14 @@ fn a_killed_run_is_recovered() {
     child.wait().unwrap();
     // The log of a run that did not finish is named as such; the final name is free.
     assert!(!dir.join("k.mcap").exists());
+    // Asked for by its final name, a tool points to it.
+    let o = granlog(&["info", "k.mcap"], &dir);
+    assert_refused(&o, "info of the final name");
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("k.mcap.partial is beside it"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     std::fs::rename(dir.join("k.mcap.partial"), dir.join("k.mcap")).unwrap();
     let v = info_json("k.mcap", &dir);
     assert_eq!(v["complete"], false, "{v}");
