@@ -210,7 +210,15 @@ fn a_log_being_written_is_told_and_not_recovered() {
     let mut child = start_long_run(&dir, "live.mcap", 1000, 900);
     let v = info_json("live.mcap.partial", &dir);
     let o = granlog(&["recover", "live.mcap.partial", "r.mcap"], &dir);
+    let verified = granlog(&["replay", "live.mcap.partial", "--verify"], &dir);
     child.kill().unwrap();
+    assert_eq!(verified.status.code(), Some(1));
+    assert!(
+        String::from_utf8_lossy(&verified.stdout)
+            .contains("NOT COMPLETE: a run is still writing it"),
+        "{}",
+        String::from_utf8_lossy(&verified.stdout)
+    );
     child.wait().unwrap();
     assert_eq!(v["being_written"], true, "{v}");
     assert!(

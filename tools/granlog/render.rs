@@ -94,8 +94,13 @@ pub fn render(args: RenderArgs) -> Result<Outcome> {
     if !stats.complete {
         let _ = writeln!(
             std::io::stderr(),
-            "granlog: warning: {} is not complete (cut or damaged): pictures of what it holds",
-            args.log.display()
+            "granlog: warning: {} is not complete ({}): pictures of what it holds",
+            args.log.display(),
+            if granlog::output::being_written(&args.log) {
+                "a run is still writing it"
+            } else {
+                "cut or damaged"
+            }
         );
     }
     for warning in &plan.warnings {
