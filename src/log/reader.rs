@@ -118,6 +118,10 @@ pub struct LogSummary {
     pub library: String,
     /// The footer and closing magic were read: the MCAP file is complete.
     pub finalized: bool,
+    /// Not finalized because another program (a run still going) holds the file's
+    /// write lock and is writing it now ([`crate::output::being_written`]; only
+    /// [`read_log`], which has the file's path, tells).
+    pub being_written: bool,
     /// Where and why reading stopped early, if it did.
     pub damage: Option<String>,
     /// The MCAP Metadata record `granlog`.
@@ -192,7 +196,9 @@ pub fn read_log(path: &Path, visit: impl FnMut(&LogMessage) -> Result<Flow>) -> 
     if meta.is_dir() {
         return Err(Error::bad_log(path, "a directory, not a file"));
     }
-    read_log_from(file, meta.len(), path, visit)
+    let mut summary = read_log_from(file, meta.len(), path, visit)?;
+    summary.being_written = !summary.finalized && crate::output::being_written(path);
+    Ok(summary)
 }
 
 /// [`read_log`] over any byte stream of `bytes` bytes (`path` only names it in errors

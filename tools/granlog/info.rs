@@ -41,7 +41,7 @@ pub fn info(args: InfoArgs) -> Result<Outcome> {
 }
 
 fn status(s: &LogSummary) -> String {
-    if !s.finalized && granlog::output::being_written(&s.path) {
+    if s.being_written {
         // A run still going: its open chunk is not in the file yet, which is no damage.
         return format!(
             "BEING WRITTEN: another program (a run still going) is writing it; read up to \
@@ -65,7 +65,7 @@ fn to_json(s: &LogSummary) -> Value {
         "bytes": s.bytes,
         "status": status(s),
         "finalized": s.finalized,
-        "being_written": !s.finalized && granlog::output::being_written(&s.path),
+        "being_written": s.being_written,
         "complete": s.complete(),
         "damage": s.damage,
         "library": s.library,

@@ -96,7 +96,7 @@ pub fn render(args: RenderArgs) -> Result<Outcome> {
             std::io::stderr(),
             "granlog: warning: {} is not complete ({}): pictures of what it holds",
             args.log.display(),
-            if granlog::output::being_written(&args.log) {
+            if stats.being_written {
                 "a run is still writing it"
             } else {
                 "cut or damaged"

@@ -165,7 +165,7 @@ fn verify(args: &ReplayArgs) -> Result<Outcome> {
             // What a damaged or unfinished log holds may verify, but the log does not:
             // exit 1, so that a script checking the exit code never takes it for whole.
             if !v.summary.complete() {
-                if granlog::output::being_written(&v.summary.path) {
+                if v.summary.being_written {
                     crate::outln!(
                         "NOT COMPLETE: a run is still writing it; the part read so far \
                          verifies"

@@ -147,6 +147,8 @@ pub struct Stats {
     pub records: u64,
     /// Whether the log is complete.
     pub complete: bool,
+    /// Whether a run was still writing it ([`crate::log::LogSummary::being_written`]).
+    pub being_written: bool,
     /// How the run ended, if the log holds its end message: the stop reason and time.
     pub end: Option<(StopReason, f64)>,
     /// The run's warnings (`/log`, format 4 on), in order: time and message.
@@ -511,6 +513,7 @@ pub fn log_stats(
         snapshot_cpp,
         records,
         complete: summary.complete(),
+        being_written: summary.being_written,
         end: summary.end.as_ref().map(|e| (e.stop_reason, e.t)),
         warnings: summary
             .notes
