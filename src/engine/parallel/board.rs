@@ -299,14 +299,65 @@ pub struct Board {
     pub consumed: KeyCell,
     /// Set when the coordinator wants every lane to stop where it is.
     pub pause: AtomicBool,
-    /// Lanes stopped for a pause.
-    pub paused: AtomicUsize,
     /// Set when the lanes are to end.
     pub quit: AtomicBool,
+    /// Lanes stopped for a pause.
+    pub paused: AtomicUsize,
     /// Tangent passes in force.
     pub skips: SkipList,
     /// The coordinator waits here for records.
-    pub progress: (Mutex<u64>, Condvar),
+    pub progress: Progress,
+}
+
+/// Where the coordinator waits for the lanes' records: a count of hand-overs, and a
+/// condition variable notified only while the coordinator waits on it. (A notification
+/// is a system call even when nobody waits; the lanes hand over some 10⁴ times a
+/// second.) On a cache line of its own: the lanes read the board's flags at every
+/// event, and this line is written at every hand-over.
+#[derive(Debug, Default)]
+#[repr(align(64))]
+pub struct Progress {
+    count: Mutex<u64>,
+    cv: Condvar,
+    /// Set, with `count` held, while the coordinator waits.
+    waiting: AtomicBool,
+}
+
+impl Progress {
+    fn count(&self) -> MutexGuard<'_, u64> {
+        self.count.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Tells the coordinator that records (or a stop) may be waiting.
+    pub fn notify(&self) {
+        let mut n = self.count();
+        *n += 1;
+        // Read with the count held: the coordinator sets it, with the count held, only
+        // after it saw no new hand-over, and clears it once woken.
+        if self.waiting.load(Ordering::Relaxed) {
+            self.cv.notify_all();
+        }
+    }
+
+    /// The hand-overs so far.
+    pub fn seen(&self) -> u64 {
+        *self.count()
+    }
+
+    /// Waits for a hand-over past the first `seen`, at most `timeout` (a spurious
+    /// wake-up may end it sooner).
+    pub fn wait_past(&self, seen: u64, timeout: std::time::Duration) {
+        let n = self.count();
+        if *n == seen {
+            self.waiting.store(true, Ordering::Relaxed);
+            let _n = self
+                .cv
+                .wait_timeout(n, timeout)
+                .unwrap_or_else(|e| e.into_inner())
+                .0;
+            self.waiting.store(false, Ordering::Relaxed);
+        }
+    }
 }
 
 impl Board {
@@ -320,18 +371,16 @@ impl Board {
                 slot: 0,
             }),
             pause: AtomicBool::new(false),
-            paused: AtomicUsize::new(0),
             quit: AtomicBool::new(false),
+            paused: AtomicUsize::new(0),
             skips: SkipList::new(skips),
-            progress: (Mutex::new(0), Condvar::new()),
+            progress: Progress::default(),
         }
     }
 
     /// Tells the coordinator that records (or a stop) may be waiting.
     pub fn notify_progress(&self) {
-        let mut n = self.progress.0.lock().unwrap_or_else(|e| e.into_inner());
-        *n += 1;
-        self.progress.1.notify_all();
+        self.progress.notify();
     }
 
     /// Wakes lane `s` if it sleeps waiting for a clock that `clock` has passed.

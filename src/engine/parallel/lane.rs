@@ -22,6 +22,11 @@ use crate::physics::collision::DiskState;
 /// whenever it begins to wait).
 const BATCH: u32 = 256;
 
+/// Records waiting in a lane's post box from which a hand-over wakes the coordinator
+/// (one that comes as the lane begins to wait, pauses or ends wakes it whatever their
+/// number).
+const WAKE_AT: usize = 2048;
+
 /// Undo entries past which a lane waits for the coordinator to catch up (it has not
 /// taken the lane's records, so they cannot be let go).
 const MAX_UNDO: usize = 1 << 16;
@@ -305,7 +310,7 @@ impl Core {
     }
 
     /// Hands the lane's records to the coordinator, with the bound of those to come.
-    fn flush(&mut self, board: &Board, lb: &LaneBoard) {
+    fn flush(&mut self, board: &Board, lb: &LaneBoard, urgent: bool) {
         // Only records no late event can still take back: those before every
         // neighbour's horizon (mail, hence late events, come at or after it). The
         // records are in key order, so these are the first ones, and each hand-over's
@@ -324,7 +329,7 @@ impl Core {
             let moved = ready > 0 || post.flushed != bound;
             post.records.extend(self.records.drain(..ready));
             post.flushed = bound;
-            moved
+            moved && (urgent || post.records.len() >= WAKE_AT)
         };
         if moved {
             board.notify_progress();
@@ -334,6 +339,12 @@ impl Core {
     /// Keeps the record of the event `key`, in key order (a lane runs its events almost
     /// in key order: a late event's record goes in a little before the end).
     fn keep_record(&mut self, record: Record) {
+        self.since_flush += 1;
+        if self.records.back().is_none_or(|r| !record.0.before(r.0)) {
+            // Almost always: a general insert moves the tail even when there is none.
+            self.records.push_back(record);
+            return;
+        }
         let at = self.records.len()
             - self
                 .records
@@ -342,7 +353,6 @@ impl Core {
                 .take_while(|r| record.0.before(r.0))
                 .count();
         self.records.insert(at, record);
-        self.since_flush += 1;
     }
 
     /// Drops the records of the events after `key` (the last ones).
@@ -634,11 +644,11 @@ pub fn run(board: Arc<Board>, lane: Arc<Lane>, me: usize) {
     let mut wait_began = std::time::Instant::now();
     loop {
         if board.quit.load(Ordering::Acquire) {
-            core.flush(&board, lb);
+            core.flush(&board, lb, true);
             return;
         }
         if board.pause.load(Ordering::Acquire) {
-            core.flush(&board, lb);
+            core.flush(&board, lb, true);
             board.paused.fetch_add(1, Ordering::AcqRel);
             board.notify_progress();
             core = lb
@@ -694,7 +704,7 @@ pub fn run(board: Arc<Board>, lane: Arc<Lane>, me: usize) {
                 core.stats.past_held += 1;
                 core.since_trim += 1;
                 if core.since_flush >= BATCH {
-                    core.flush(&board, lb);
+                    core.flush(&board, lb, false);
                 }
                 continue;
             }
@@ -710,7 +720,7 @@ pub fn run(board: Arc<Board>, lane: Arc<Lane>, me: usize) {
             // to pass its horizon: handed over when the wait begins and after every nap
             // (the neighbours' horizons, which bound it, may have moved).
             if spins == 0 || napped {
-                core.flush(&board, lb);
+                core.flush(&board, lb, true);
             }
             spins += 1;
             napped = blocked || spins > SPINS;
@@ -758,7 +768,7 @@ pub fn run(board: Arc<Board>, lane: Arc<Lane>, me: usize) {
         }
         core.since_trim += 1;
         if core.since_flush >= BATCH {
-            core.flush(&board, lb);
+            core.flush(&board, lb, false);
         }
     }
 }

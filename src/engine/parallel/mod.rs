@@ -244,14 +244,15 @@ impl ParallelEngine {
         for s in 0..self.lanes.len() {
             self.board.lanes[s].wake.notify_all();
         }
-        let (lock, cv) = &self.board.progress;
-        let mut n = lock.lock().unwrap_or_else(|e| e.into_inner());
-        while self.board.paused.load(Ordering::Acquire) < self.lanes.len() {
+        loop {
+            let seen = self.board.progress.seen();
+            if self.board.paused.load(Ordering::Acquire) >= self.lanes.len() {
+                return;
+            }
             self.check_lanes();
-            n = cv
-                .wait_timeout(n, Duration::from_millis(1))
-                .unwrap_or_else(|e| e.into_inner())
-                .0;
+            self.board
+                .progress
+                .wait_past(seen, Duration::from_millis(1));
         }
     }
 
@@ -440,12 +441,7 @@ impl Stepper for ParallelEngine {
             if self.frontier == Key::NEVER && head.is_none() && horizon == Key::NEVER {
                 return Event::Exhausted;
             }
-            let seen = *self
-                .board
-                .progress
-                .0
-                .lock()
-                .unwrap_or_else(|e| e.into_inner());
+            let seen = self.board.progress.seen();
             self.collect();
             if self
                 .pending
@@ -455,13 +451,9 @@ impl Stepper for ParallelEngine {
             {
                 continue;
             }
-            let (lock, cv) = &self.board.progress;
-            let n = lock.lock().unwrap_or_else(|e| e.into_inner());
-            if *n == seen {
-                let _ = cv
-                    .wait_timeout(n, Duration::from_millis(1))
-                    .unwrap_or_else(|e| e.into_inner());
-            }
+            self.board
+                .progress
+                .wait_past(seen, Duration::from_millis(1));
             self.check_lanes();
         }
     }
