@@ -717,3 +717,25 @@ fn a_run_that_reaches_its_target_in_the_middle_of_a_collapse_says_so() {
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert!(!warned(&info_json("g.mcap", &dir)));
 }
+
+#[test]
+fn a_stop_on_a_sample_time_is_one_row_of_the_temperature_series() {
+    // Stopped at t = 20, on the linear grid (dt = 10): the log holds the grid's sample
+    // and the end's, of one state; stats, its CSV and render show it once.
+    let dir = temp_dir("stop_on_grid");
+    run_json(
+        &dir,
+        &[SMALL, &["--until-time", "20", "--out", "g.mcap"]].concat(),
+    );
+    let s = log_stats(&dir.join("g.mcap"), &StatsOptions::default(), |_| {}).unwrap();
+    let at_20 = s.temperature.iter().filter(|p| p.t == 20.0).count();
+    assert_eq!(at_20, 1, "rows at t = 20");
+    assert!(s.temperature.windows(2).all(|w| w[0].t < w[1].t));
+    // The log itself keeps both: the grid's sample and the end's.
+    let o = granlog(&["stats", "g.mcap", "--csv", "out"], &dir);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(dir.join("out/temperature.csv")).unwrap();
+    let last: Vec<&str> = csv.lines().rev().take(2).collect();
+    assert!(last[0].starts_with("20.0,"), "{}", last[0]);
+    assert!(!last[1].starts_with("20.0,"), "{}", last[1]);
+}

@@ -305,6 +305,12 @@ pub fn log_stats(
             Topic::Log => {}
             Topic::Energy => {
                 let s = msg.energy().map_err(bad)?;
+                // A run that stops on a sample-grid point records that state twice: the
+                // grid's sample, then the end's. One row of the series stands for it.
+                let repeats = |p: &EnergySample| p.t == s.t && p.collisions == s.collisions;
+                if s.grid == "end" && samples.last().is_some_and(repeats) {
+                    return Ok(Flow::Continue);
+                }
                 anchors.push_back((s.collisions, s.kinetic_energy));
                 samples.push(s);
             }
