@@ -923,7 +923,7 @@ fn colour_bar_vertical<DB: DrawingBackend>(
         .transform(FontTransform::Rotate270)
         .pos(Pos::new(HPos::Center, VPos::Top));
     let at = (x + width * 5, y + length as i32 / 2);
-    area.draw(&Text::new("speed |v| / v_T".to_string(), at, name))
+    area.draw(&Text::new(COLOUR_BAR_NAME.to_string(), at, name))
         .map_err(one_line)?;
     Ok(())
 }
@@ -960,10 +960,13 @@ fn colour_bar_horizontal<DB: DrawingBackend>(
     }
     let name = font(font_px).pos(Pos::new(HPos::Right, VPos::Center));
     let at = (x - font_px as i32 / 2, y + height / 2);
-    area.draw(&Text::new("speed |v| / v_T".to_string(), at, name))
+    area.draw(&Text::new(COLOUR_BAR_NAME.to_string(), at, name))
         .map_err(one_line)?;
     Ok(())
 }
+
+/// The colour bars' name of the quantity.
+const COLOUR_BAR_NAME: &str = "speed |v| / v_T";
 
 // ---------------------------------------------------------------------------------------
 // The disks.
@@ -1220,9 +1223,36 @@ impl MontageLayout {
     fn title(&self) -> u32 {
         title_height(2, self.font)
     }
-    /// The band below the tiles.
+    /// The band below the tiles: the scale bar and the colour bar side by side, or, in a
+    /// montage one tile wide (too narrow for both), one above the other.
     fn footer(&self) -> u32 {
-        self.font * 7 / 2
+        self.font * 7 / 2 * self.footer_rows()
+    }
+    /// Rows of the band below the tiles.
+    fn footer_rows(&self) -> u32 {
+        if self.cols == 1 {
+            2
+        } else {
+            1
+        }
+    }
+    /// Where the colour bar goes in the band below the tiles, given where the scale
+    /// bar's label ends (`label_end`) and the width of the bar's name (drawn on its
+    /// left): its left end, its offset below the scale bar's row, its length. On the
+    /// right; on the scale bar's row, shortened if need be to keep its name two font
+    /// sizes clear of the label, or on a row of its own.
+    fn colour_bar_place(&self, label_end: i32, name_w: u32) -> (i32, i32, u32) {
+        let w = self.dims().0;
+        let font = self.font as i32;
+        let right = (w - self.gap - 2 * self.font) as i32;
+        let length = (w / 3).min(400) as i32;
+        if self.footer_rows() == 1 {
+            let room = right - (label_end + 2 * font) - name_w as i32 - font / 2;
+            let length = length.min(room).max(font * 4);
+            (right - length, 0, length as u32)
+        } else {
+            (right - length, font * 7 / 2, length as u32)
+        }
     }
     /// Width and height of the montage.
     fn dims(&self) -> (u32, u32) {
@@ -1301,11 +1331,15 @@ impl Montage {
         }
         let label = format!("{} σ", format_number(bar, 4));
         let style = font(lay.font).pos(Pos::new(HPos::Left, VPos::Center));
+        let (label_w, _) = area.estimate_text_size(&label, &style).map_err(one_line)?;
         area.draw(&Text::new(label, (x + px + 8, y + 4), style))
             .map_err(one_line)?;
-        let length = (dims.0 / 3).min(400);
-        let bar_x = (dims.0 - length - lay.gap - 2 * lay.font) as i32;
-        colour_bar_horizontal(&area, (bar_x, y - 2), length, lay.font)
+        let (name_w, _) = area
+            .estimate_text_size(COLOUR_BAR_NAME, &font(lay.font))
+            .map_err(one_line)?;
+        let label_end = x + px + 8 + label_w as i32;
+        let (bar_x, dy, length) = lay.colour_bar_place(label_end, name_w);
+        colour_bar_horizontal(&area, (bar_x, y - 2 + dy), length, lay.font)
     }
 
     /// Draws the disks `pixels` (of side `tile`) into tile `k`, under `caption`.
@@ -2445,6 +2479,42 @@ fn plot_parameter<DB: DrawingBackend>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_montage_footer_keeps_the_scale_bar_label_and_the_colour_bar_name_apart() {
+        // Text widths as drawn, in montages of 1 to 12 tiles at the default size and a
+        // small one: on one row, the colour bar's name starts at least a font size right
+        // of the scale bar's label; a one-tile montage (where they met) uses two rows.
+        ensure_font().unwrap();
+        let mut buf = vec![0u8; 3 * 64 * 64];
+        let area = BitMapBackend::with_buffer(&mut buf, (64, 64)).into_drawing_area();
+        for size in [1000, 400] {
+            for tiles in 1..=12 {
+                let lay = MontageLayout::new(size, tiles);
+                let style = font(lay.font);
+                let width = |t: &str| area.estimate_text_size(t, &style).unwrap().0 as i32;
+                // The scale bar's label ends here (see `draw_frame`): the longest bar, a
+                // quarter of the tile.
+                let label_end = (lay.gap + lay.tile / 4 + 8) as i32 + width("50 σ");
+                let name_w = width(COLOUR_BAR_NAME);
+                let (x, dy, length) = lay.colour_bar_place(label_end, name_w as u32);
+                assert!(length >= 4 * lay.font, "{tiles} tiles: bar {length} px");
+                assert!(
+                    x as u32 + length < lay.dims().0,
+                    "{tiles} tiles: off the edge"
+                );
+                if dy == 0 {
+                    let name_start = x - lay.font as i32 / 2 - name_w;
+                    assert!(
+                        name_start >= label_end + lay.font as i32,
+                        "{size} px, {tiles} tiles: name at {name_start}, label ends at {label_end}"
+                    );
+                } else {
+                    assert_eq!(tiles, 1);
+                }
+            }
+        }
+    }
 
     #[test]
     fn numbers_print_without_spurious_decimals() {
