@@ -83,6 +83,14 @@ fn xyz_and_csv_hold_the_states_to_the_bit() {
     let (_, state) = granlog::analysis::replay::state_at(&dir.join("a.mcap"), 7.5).unwrap();
     assert_eq!(meta["collisions"], state.collisions);
     assert_eq!(meta["t"].as_f64(), Some(7.5));
+    // The run's physics, as the log's config has it.
+    let cpp = 2.0 * state.collisions as f64 / 600.0;
+    assert_eq!(meta["collisions_per_particle"].as_f64(), Some(cpp));
+    let config = &crate::common::info_json("a.mcap", &dir)["config"];
+    for key in ["eta", "t0", "seed", "restitution"] {
+        assert_eq!(meta[key], config[key], "{key}");
+    }
+    assert_eq!(meta["restitution"]["law"], "step");
     ok(
         &dir,
         &[

@@ -22,17 +22,23 @@ pub fn write_state(w: &mut impl Write, snap: &Snapshot) -> std::io::Result<()> {
     Ok(())
 }
 
-/// What the table is: the log, the state's time, collisions and snapshot index (when
-/// it is a snapshot), N, the box side L, σ, m and the temperature
-/// T = m Σ v² / (2N), as one JSON object.
+/// What the table is: the log, the state's time, collisions, collisions per particle
+/// 2C/N and snapshot index (when it is a snapshot); the run's N, area fraction η, T₀,
+/// seed and restitution law (as in the log's config); the box side L, σ, m and the
+/// temperature T = m Σ v² / (2N), as one JSON object.
 pub fn metadata(log: &str, config: &Config, snap: &Snapshot, snapshot: bool) -> serde_json::Value {
     let n = snap.len();
     serde_json::json!({
         "log": log,
         "t": snap.time,
         "collisions": snap.collisions,
+        "collisions_per_particle": 2.0 * snap.collisions as f64 / n as f64,
         "snapshot": if snapshot { Some(snap.index) } else { None },
         "n": n,
+        "eta": config.eta,
+        "t0": config.t0,
+        "seed": config.seed,
+        "restitution": config.restitution,
         "box_length": box_length(config.n, config.eta, config.sigma),
         "sigma": config.sigma,
         "mass": config.mass,
