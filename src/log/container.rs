@@ -253,10 +253,23 @@ pub fn read_container<E>(
     };
     let mut end = ContainerEnd::default();
     let mut magic = [0u8; 8];
-    match r.read_exact(&mut magic) {
-        Ok(()) if &magic == MAGIC => {}
-        Ok(()) => return Ok(Err(NotMcap("no MCAP magic at its start".into()))),
-        Err(_) => return Ok(Err(NotMcap("shorter than the MCAP magic".into()))),
+    let mut got = 0;
+    while got < magic.len() {
+        match r.read_some(&mut magic[got..]) {
+            Ok(0) => break,
+            Ok(k) => got += k,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(_) => break,
+        }
+    }
+    match got {
+        0 => return Ok(Err(NotMcap("empty: 0 bytes".into()))),
+        8 if &magic == MAGIC => {}
+        8 => return Ok(Err(NotMcap("no MCAP magic at its start".into()))),
+        _ => {
+            let what = format!("{got} bytes, shorter than the MCAP magic");
+            return Ok(Err(NotMcap(what)));
+        }
     }
     let mut pass = Pass {
         limits,
@@ -291,6 +304,14 @@ struct Source<R> {
 }
 
 impl<R: Read> Source<R> {
+    /// Reads what comes, up to `buf.len()` bytes (0: the end of the file).
+    fn read_some(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let k = self.r.read(buf)?;
+        self.offset += k as u64;
+        self.crc.update(&buf[..k]);
+        Ok(k)
+    }
+
     fn read_exact(&mut self, buf: &mut [u8]) -> std::io::Result<()> {
         self.r.read_exact(buf)?;
         self.offset += buf.len() as u64;

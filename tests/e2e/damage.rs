@@ -6,7 +6,8 @@ use std::path::Path;
 use std::process::Command;
 
 use crate::common::{
-    assert_refused, granlog, info_json, record, rewrite_messages, small, start_long_run, temp_dir,
+    assert_refused, granlog, info_json, record, rewrite_messages, small, start_long_run, stderr,
+    temp_dir,
 };
 use granlog::analysis::verify::verify_log;
 use granlog::log::{read_log, Flow};
@@ -120,9 +121,16 @@ fn empty_foreign_and_truncated_files_for_every_tool() {
     let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
     std::fs::write(dir.join("cut.mcap"), &bytes[..bytes.len() / 2]).unwrap();
     std::fs::write(dir.join("head.mcap"), &bytes[..40]).unwrap();
-    for f in ["empty.mcap", "text.mcap", "head.mcap"] {
+    std::fs::write(dir.join("five.mcap"), &bytes[..5]).unwrap();
+    for (f, what) in [
+        ("empty.mcap", "not an MCAP file (empty: 0 bytes)"),
+        ("text.mcap", "no MCAP magic at its start"),
+        ("five.mcap", "5 bytes, shorter than the MCAP magic"),
+        ("head.mcap", ""),
+    ] {
         let o = granlog(&["info", f], &dir);
         assert_eq!(o.status.code(), Some(2), "{f}");
+        assert!(stderr(&o).contains(what), "{f}: {}", stderr(&o));
         every_tool_copes(f, &dir);
     }
     every_tool_copes("cut.mcap", &dir);
