@@ -479,6 +479,8 @@ fn resume_continues_the_collision_stream_exactly() {
         (&["--eta", "0.2"][..], "eta"),
         (&["--t0", "5"], "t0"),
         (&["--law", "constant", "--eps", "0.9"], "law"),
+        // Another law not completed by its flags: refused as another law.
+        (&["--law", "constant"], "law"),
         (&["--eps", "0.5"], "law"),
         (&["--n", "5000"], "n"),
         (&["--seed", "4"], "seed"),

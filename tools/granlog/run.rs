@@ -18,12 +18,34 @@ use granlog::{Config, Error, Result};
 
 use crate::Outcome;
 
-#[derive(Clone, Copy, ValueEnum)]
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
 enum LawName {
     Elastic,
     Constant,
     Step,
     Viscoelastic,
+}
+
+impl LawName {
+    /// The name of `law`.
+    fn of(law: Law) -> Self {
+        match law {
+            Law::Elastic => LawName::Elastic,
+            Law::Constant { .. } => LawName::Constant,
+            Law::Step { .. } => LawName::Step,
+            Law::Viscoelastic { .. } => LawName::Viscoelastic,
+        }
+    }
+
+    /// As `--law` takes it.
+    fn label(self) -> &'static str {
+        match self {
+            LawName::Elastic => "elastic",
+            LawName::Constant => "constant",
+            LawName::Step => "step",
+            LawName::Viscoelastic => "viscoelastic",
+        }
+    }
 }
 
 #[derive(Args)]
@@ -162,15 +184,7 @@ fn parse_spacing(text: &str) -> std::result::Result<Spacing, String> {
 }
 
 fn law_from_args(args: &RunArgs, current: Law) -> Result<Law> {
-    let name = match args.law {
-        Some(n) => n,
-        None => match current {
-            Law::Elastic => LawName::Elastic,
-            Law::Constant { .. } => LawName::Constant,
-            Law::Step { .. } => LawName::Step,
-            Law::Viscoelastic { .. } => LawName::Viscoelastic,
-        },
-    };
+    let name = args.law.unwrap_or(LawName::of(current));
     let refuse = |flag: &str, law: &str| {
         Err(Error::config(
             flag.trim_start_matches('-'),
@@ -291,17 +305,23 @@ fn refuse_other_physics(log: &Path, recorded: &Config, asked: &Config) -> Result
     .collect();
     match changed.first() {
         None => Ok(()),
-        Some((key, was, now)) => Err(Error::config(
-            key,
-            format!(
-                "--resume continues the run recorded in {}, whose {key} is {was}: it cannot \
-                 become {now} (a continuation simulates what the recorded run did; --from {} \
-                 reruns that experiment from t = 0 with other values)",
-                log.display(),
-                log.display()
-            ),
-        )),
+        Some((key, was, now)) => Err(resume_refusal(log, key, was, now)),
     }
+}
+
+/// The refusal of a `--resume` flag that would change the recorded run's `key` from
+/// `was` to `now`.
+fn resume_refusal(log: &Path, key: &str, was: &str, now: &str) -> Error {
+    Error::config(
+        key,
+        format!(
+            "--resume continues the run recorded in {}, whose {key} is {was}: it cannot \
+             become {now} (a continuation simulates what the recorded run did; --from {} \
+             reruns that experiment from t = 0 with other values)",
+            log.display(),
+            log.display()
+        ),
+    )
 }
 
 /// The config: defaults (or a log's), then the file, then the flags.
@@ -324,7 +344,21 @@ fn build_config(args: &RunArgs) -> Result<Config> {
     if let Some(v) = args.t0 {
         c.t0 = v;
     }
-    c.restitution = law_from_args(args, c.restitution)?;
+    let law = law_from_args(args, c.restitution);
+    if let (Some(log), Err(_), Some(name)) = (&args.resume, &law, args.law) {
+        // Another law the flags do not complete (`--law constant` without `--eps` on a
+        // step-law log) is refused as another law, not asked to be completed.
+        if name != LawName::of(recorded.restitution) {
+            let now = format!("the {} law", name.label());
+            return Err(resume_refusal(
+                log,
+                "law",
+                &recorded.restitution.describe(),
+                &now,
+            ));
+        }
+    }
+    c.restitution = law?;
     if let Some(log) = &args.resume {
         refuse_other_physics(log, &recorded, &c)?;
     }
