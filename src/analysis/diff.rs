@@ -253,6 +253,20 @@ fn flatten(prefix: &str, v: &Value, out: &mut BTreeMap<String, String>) {
     }
 }
 
+/// The end message's counts a recovered log does not know, which it holds as 0
+/// (docs/format.md, the end message), shown as unknown.
+fn unknown_when_recovered(flat: &mut BTreeMap<String, String>) {
+    if flat.get("end.stop_reason").map(String::as_str) == Some("\"recovered\"") {
+        for key in ["end.events", "end.cell_crossings", "end.invalidated"] {
+            if let Some(v) = flat.get_mut(key) {
+                if v == "0" {
+                    *v = "unknown (a recovered log)".into();
+                }
+            }
+        }
+    }
+}
+
 /// Per-topic queues of A's messages not yet matched with B's.
 #[derive(Default)]
 struct Pending {
@@ -476,6 +490,8 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                     let (mut fa, mut fb) = (BTreeMap::new(), BTreeMap::new());
                     flatten(&kind(&va), &va, &mut fa);
                     flatten(&kind(&vb), &vb, &mut fb);
+                    unknown_when_recovered(&mut fa);
+                    unknown_when_recovered(&mut fb);
                     let keys: BTreeSet<&String> = fa.keys().chain(fb.keys()).collect();
                     run_keys.extend(keys.iter().map(|k| (*k).clone()));
                     for k in keys {

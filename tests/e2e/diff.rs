@@ -242,3 +242,28 @@ fn a_resumed_run_is_compared_with_the_part_of_the_whole_run_it_continues() {
         serde_json::Value::Null
     );
 }
+
+#[test]
+fn a_recovered_logs_unknown_counts_are_told_as_unknown() {
+    // recover writes 0 for the end's counts it cannot know (events, crossings,
+    // invalidations); diff says so rather than comparing 0 with the other's count.
+    let dir = temp_dir("diff-recovered");
+    record(&dir.join("a.mcap"), &small(400, 0.2, Law::PAPER, 20.0, 1));
+    let bytes = std::fs::read(dir.join("a.mcap")).unwrap();
+    std::fs::write(dir.join("cut.mcap.partial"), &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let o = crate::common::granlog(&["recover", "cut.mcap.partial", "r.mcap"], &dir);
+    assert_eq!(o.status.code(), Some(0), "{}", crate::common::stderr(&o));
+    let o = diff(&dir, &["r.mcap", "a.mcap"]);
+    assert_eq!(o.status.code(), Some(1));
+    let out = String::from_utf8_lossy(&o.stdout);
+    for key in ["events", "cell_crossings", "invalidated"] {
+        let line = format!("metadata end.{key}: unknown (a recovered log) vs ");
+        assert!(out.contains(&line), "{key}: {out}");
+    }
+    // Two recovered copies agree on what they do not know.
+    let o = crate::common::granlog(&["recover", "cut.mcap.partial", "s.mcap"], &dir);
+    assert_eq!(o.status.code(), Some(0), "{}", crate::common::stderr(&o));
+    let o = diff(&dir, &["r.mcap", "s.mcap"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(!out.contains("unknown"), "{out}");
+}

@@ -66,7 +66,7 @@ use crate::engine::{Counters, Engine, Event, Scheduled, Stepper};
 use crate::physics::geometry::Vec2;
 
 /// Fewest disks from which two threads run clearly faster than one (measured on two
-/// cores, 2026-12-24: ×0.96–1.12 at N = 10⁵, ×1.24–1.35 at 10⁶ and ×1.14–1.29 at 3·10⁶,
+/// cores, 2026-12-25: ×1.02–1.10 at N = 10⁵, ×1.31–1.40 at 10⁶ and ×1.39–1.41 at 3·10⁶,
 /// recorded or not; docs/performance.md).
 pub const TWO_THREADS_FROM: u64 = 1_000_000;
 
