@@ -448,6 +448,10 @@ pub struct ResumePoint {
     pub finalized: bool,
     /// Where and why the log could not be read further, if it could not.
     pub damage: Option<String>,
+    /// The run index just past the log's last collision record: more than the
+    /// snapshot's collisions when the log holds records after it (a killed or recovered
+    /// run's), which a continuation from the snapshot simulates again.
+    pub records_end: u64,
 }
 
 /// Where a recorded run can be resumed: its config, its last snapshot, and the energy
@@ -546,5 +550,6 @@ pub fn resume_point(path: &Path) -> Result<ResumePoint> {
         dissipated,
         finalized: summary.finalized,
         damage: summary.damage,
+        records_end: summary.first_collision + summary.collisions,
     })
 }

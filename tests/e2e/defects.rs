@@ -598,7 +598,7 @@ fn resuming_a_log_that_is_not_finalized_says_from_which_snapshot() {
         &dir,
         &[SMALL, &["--until-cpp", "30", "--out", "whole.mcap"]].concat(),
     );
-    let resume = |log: &str| {
+    let resume_to = |log: &str, cpp: &str| {
         let o = granlog(
             &[
                 "run",
@@ -606,7 +606,7 @@ fn resuming_a_log_that_is_not_finalized_says_from_which_snapshot() {
                 "--resume",
                 log,
                 "--until-cpp",
-                "40",
+                cpp,
                 "--out",
                 "more.mcap",
                 "--force",
@@ -616,6 +616,7 @@ fn resuming_a_log_that_is_not_finalized_says_from_which_snapshot() {
         assert_eq!(o.status.code(), Some(0), "{log}: {}", stderr(&o));
         stderr(&o)
     };
+    let resume = |log: &str| resume_to(log, "40");
     // A finalized log resumes without a word.
     let said = resume("whole.mcap");
     assert!(!said.contains("warning"), "{said}");
@@ -641,6 +642,64 @@ fn resuming_a_log_that_is_not_finalized_says_from_which_snapshot() {
                 "last readable snapshot, t = {} after {} collisions",
                 point.snapshot.time, point.snapshot.collisions
             )),
+        "{said}"
+    );
+    // This cut ends where that snapshot's records end: nothing is simulated again.
+    assert_eq!(point.records_end, point.snapshot.collisions);
+    assert!(!said.contains("simulated again"), "{said}");
+    assert_eq!(whole.records_end, whole.snapshot.collisions);
+    // A cut that leaves records past its last snapshot (snapshots 2C/N = 100 apart, 5·10⁴
+    // collisions: a chunk holds 32 768 records, so chunks end between snapshots; the
+    // first of these fractions that does, for this seed): the warning says they are
+    // simulated again, and so it does for the recovered copy, which is finalized.
+    run_json(
+        &dir,
+        &[
+            "--n",
+            "1000",
+            "--seed",
+            "5",
+            "--snapshot-every-cpp",
+            "100",
+            "--until-cpp",
+            "200",
+            "--out",
+            "sparse.mcap",
+        ],
+    );
+    let bytes = std::fs::read(dir.join("sparse.mcap")).unwrap();
+    let (cut, point) = [0.72, 0.78, 0.84, 0.9, 0.95]
+        .into_iter()
+        .find_map(|f| {
+            let cut = &bytes[..(bytes.len() as f64 * f) as usize];
+            std::fs::write(dir.join("late.mcap"), cut).unwrap();
+            let p = granlog::analysis::replay::resume_point(&dir.join("late.mcap")).unwrap();
+            (p.records_end > p.snapshot.collisions).then_some((cut.len(), p))
+        })
+        .expect("a cut with records past its last snapshot");
+    std::fs::write(dir.join("late.mcap"), &bytes[..cut]).unwrap();
+    let overlap = format!(
+        "its collisions {} to {} come after that snapshot and are simulated again",
+        point.snapshot.collisions + 1,
+        point.records_end
+    );
+    let said = resume_to("late.mcap", "300");
+    assert_eq!(said.lines().count(), 1, "{said}");
+    assert!(
+        point.snapshot.collisions >= 50_000,
+        "{}",
+        point.snapshot.collisions
+    );
+    assert!(
+        said.contains("late.mcap is not finalized") && said.contains(&overlap),
+        "{said}"
+    );
+    let o = granlog(&["recover", "late.mcap", "rec.mcap"], &dir);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let said = resume_to("rec.mcap", "300");
+    assert_eq!(said.lines().count(), 1, "{said}");
+    assert!(
+        said.contains("warning: rec.mcap ends after its last snapshot") && said.contains(&overlap),
         "{said}"
     );
 }

@@ -508,12 +508,32 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
         Some(log) => {
             let point = granlog::analysis::replay::resume_point(log)?;
             let (snap, dissipated) = (point.snapshot, point.dissipated);
+            // Records past the snapshot (a killed or recovered run's) are simulated again.
+            let overlap = if point.records_end > snap.collisions {
+                format!(
+                    "; its collisions {} to {} come after that snapshot and are simulated \
+                     again: its records up to the snapshot's, followed by the new log's, are \
+                     the uninterrupted run",
+                    snap.collisions + 1,
+                    point.records_end
+                )
+            } else {
+                String::new()
+            };
             if !point.finalized {
                 // A killed run's log is the usual thing to resume; say which point of it.
                 let why = point.damage.map_or(String::new(), |d| format!(" ({d})"));
                 crate::say(&format!(
                     "granlog: warning: {} is not finalized{why}: resuming from its last \
-                     readable snapshot, t = {} after {} collisions",
+                     readable snapshot, t = {} after {} collisions{overlap}",
+                    log.display(),
+                    snap.time,
+                    snap.collisions
+                ));
+            } else if !overlap.is_empty() {
+                crate::say(&format!(
+                    "granlog: warning: {} ends after its last snapshot (t = {}, after {} \
+                     collisions), from which this run continues{overlap}",
                     log.display(),
                     snap.time,
                     snap.collisions
