@@ -1223,36 +1223,22 @@ impl MontageLayout {
     fn title(&self) -> u32 {
         title_height(2, self.font)
     }
-    /// The band below the tiles: the scale bar and the colour bar side by side, or, in a
-    /// montage one tile wide (too narrow for both), one above the other.
+    /// The band below the tiles: the scale bar and the colour bar.
     fn footer(&self) -> u32 {
-        self.font * 7 / 2 * self.footer_rows()
-    }
-    /// Rows of the band below the tiles.
-    fn footer_rows(&self) -> u32 {
-        if self.cols == 1 {
-            2
-        } else {
-            1
-        }
+        self.font * 7 / 2
     }
     /// Where the colour bar goes in the band below the tiles, given where the scale
     /// bar's label ends (`label_end`) and the width of the bar's name (drawn on its
-    /// left): its left end, its offset below the scale bar's row, its length. On the
-    /// right; on the scale bar's row, shortened if need be to keep its name two font
-    /// sizes clear of the label, or on a row of its own.
-    fn colour_bar_place(&self, label_end: i32, name_w: u32) -> (i32, i32, u32) {
+    /// left): its left end and its length. On the right, shortened if need be (to no
+    /// less than its tick labels take) to keep its name two font sizes clear of the
+    /// label.
+    fn colour_bar_place(&self, label_end: i32, name_w: u32) -> (i32, u32) {
         let w = self.dims().0;
         let font = self.font as i32;
         let right = (w - self.gap - 2 * self.font) as i32;
-        let length = (w / 3).min(400) as i32;
-        if self.footer_rows() == 1 {
-            let room = right - (label_end + 2 * font) - name_w as i32 - font / 2;
-            let length = length.min(room).max(font * 4);
-            (right - length, 0, length as u32)
-        } else {
-            (right - length, font * 7 / 2, length as u32)
-        }
+        let room = right - (label_end + 2 * font) - name_w as i32 - font / 2;
+        let length = ((w / 3).min(400) as i32).min(room).max(font * 10);
+        (right - length, length as u32)
     }
     /// Width and height of the montage.
     fn dims(&self) -> (u32, u32) {
@@ -1338,8 +1324,8 @@ impl Montage {
             .estimate_text_size(COLOUR_BAR_NAME, &font(lay.font))
             .map_err(one_line)?;
         let label_end = x + px + 8 + label_w as i32;
-        let (bar_x, dy, length) = lay.colour_bar_place(label_end, name_w);
-        colour_bar_horizontal(&area, (bar_x, y - 2 + dy), length, lay.font)
+        let (bar_x, length) = lay.colour_bar_place(label_end, name_w);
+        colour_bar_horizontal(&area, (bar_x, y - 2), length, lay.font)
     }
 
     /// Draws the disks `pixels` (of side `tile`) into tile `k`, under `caption`.
@@ -1377,6 +1363,10 @@ struct Canvas<'a> {
     mass: f64,
     size: u32,
     montage: Option<Montage>,
+    /// The plan has one tile: the montage is that state's picture (one tile of a
+    /// montage's size has no room for its title), written here.
+    one_tile: bool,
+    montage_copy: Option<PathBuf>,
     written: Vec<(usize, PathBuf)>,
 }
 
@@ -1405,6 +1395,13 @@ impl Canvas<'_> {
             draw_picture(area, &pixels, scene, &heading, layout)
         })?;
         self.written.push((k, path));
+        if self.one_tile && picture.tile.is_some() {
+            let copy = self.dir.join("montage.png");
+            write_png(&copy, layout.dims(), |area| {
+                draw_picture(area, &pixels, scene, &heading, layout)
+            })?;
+            self.montage_copy = Some(copy);
+        }
         if let (Some(tile), Some(montage)) = (picture.tile, self.montage.as_mut()) {
             let side = montage.layout.tile;
             let montage_path = self.dir.join("montage.png");
@@ -1432,7 +1429,7 @@ pub fn render_log(
     crate::output::make_dir(dir, "out")?;
     let scene = Scene::new(stats);
     let montage = match plan.tiles {
-        0 => None,
+        0 | 1 => None,
         tiles => Some(
             Montage::new(&scene, size, tiles)
                 .map_err(|m| draw_error(&dir.join("montage.png"), m))?,
@@ -1444,6 +1441,8 @@ pub fn render_log(
         mass: stats.config.mass,
         size,
         montage,
+        one_tile: plan.tiles == 1,
+        montage_copy: None,
         written: Vec::new(),
     };
     draw_snapshots(path, plan, &mut canvas)?;
@@ -1457,6 +1456,7 @@ pub fn render_log(
         save_png(&montage_path, &m.pixels, m.layout.dims())?;
         out.files.push(montage_path);
     }
+    out.files.extend(canvas.montage_copy);
     write_plots(stats, plan, dir, &mut out)?;
     Ok(out)
 }
@@ -2482,14 +2482,15 @@ mod tests {
 
     #[test]
     fn a_montage_footer_keeps_the_scale_bar_label_and_the_colour_bar_name_apart() {
-        // Text widths as drawn, in montages of 1 to 12 tiles at the default size and a
-        // small one: on one row, the colour bar's name starts at least a font size right
-        // of the scale bar's label; a one-tile montage (where they met) uses two rows.
+        // Text widths as drawn, in montages of 2 to 12 tiles (one tile is the state's
+        // picture) at the default size and a small one: the colour bar's name starts at
+        // least a font size right of the scale bar's label, and the bar is long enough
+        // for its tick labels.
         ensure_font().unwrap();
         let mut buf = vec![0u8; 3 * 64 * 64];
         let area = BitMapBackend::with_buffer(&mut buf, (64, 64)).into_drawing_area();
         for size in [1000, 400] {
-            for tiles in 1..=12 {
+            for tiles in 2..=12 {
                 let lay = MontageLayout::new(size, tiles);
                 let style = font(lay.font);
                 let width = |t: &str| area.estimate_text_size(t, &style).unwrap().0 as i32;
@@ -2497,21 +2498,24 @@ mod tests {
                 // quarter of the tile.
                 let label_end = (lay.gap + lay.tile / 4 + 8) as i32 + width("50 σ");
                 let name_w = width(COLOUR_BAR_NAME);
-                let (x, dy, length) = lay.colour_bar_place(label_end, name_w as u32);
-                assert!(length >= 4 * lay.font, "{tiles} tiles: bar {length} px");
+                let (x, length) = lay.colour_bar_place(label_end, name_w as u32);
+                let ticks: i32 = ["0", "0.5", "1", "1.5", "2", "≥ 2.5"]
+                    .iter()
+                    .map(|t| width(t) + lay.font as i32 / 2)
+                    .sum();
+                assert!(
+                    length as i32 >= ticks,
+                    "{size} px, {tiles} tiles: bar {length} px"
+                );
                 assert!(
                     x as u32 + length < lay.dims().0,
                     "{tiles} tiles: off the edge"
                 );
-                if dy == 0 {
-                    let name_start = x - lay.font as i32 / 2 - name_w;
-                    assert!(
-                        name_start >= label_end + lay.font as i32,
-                        "{size} px, {tiles} tiles: name at {name_start}, label ends at {label_end}"
-                    );
-                } else {
-                    assert_eq!(tiles, 1);
-                }
+                let name_start = x - lay.font as i32 / 2 - name_w;
+                assert!(
+                    name_start >= label_end + lay.font as i32,
+                    "{size} px, {tiles} tiles: name at {name_start}, label ends at {label_end}"
+                );
             }
         }
     }

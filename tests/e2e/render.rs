@@ -89,6 +89,24 @@ fn render_writes_pictures_of_the_requested_size() {
     // Two tiles side by side, 200 pixels each (the least), a title band and a footer.
     let montage = std::fs::read(fig.join("montage.png")).unwrap();
     assert_eq!(png_size(&montage), (418, 312));
+    // One state: a tile (a montage of one, too narrow for its title) would cut the
+    // title off; the montage is that state's picture.
+    let o = granlog(
+        &dir,
+        &[
+            "render", "r.mcap", "--out", "one", "--size", "400", "--marks", "40",
+        ],
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert_eq!(
+        std::fs::read(dir.join("one/montage.png")).unwrap(),
+        std::fs::read(dir.join("one/snapshot_0004.png")).unwrap()
+    );
     // The plots as PNG at twice their nominal size (sharp text), and as SVG.
     for (name, size) in [
         ("temperature.png", (1800, 1300)),

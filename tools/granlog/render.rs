@@ -18,7 +18,7 @@ use crate::Outcome;
 Every picture shows the disks to scale, with x and y axes in units of the disk diameter \
 sigma, coloured by their speed |v|/v_T (v_T the thermal speed of that state) on one fixed \
 colour scale, with N, eta, the law, t and 2C/N in its title. Besides the pictures: \
-montage.png (up to 12 of them, spread in time) and the plots temperature, velocity and \
+montage.png (up to 12 of them, spread in time; of one, that picture) and the plots temperature, velocity and \
 clustering, as PNG (at twice their nominal size, for print) and SVG. Each file is written \
 under a hidden partial name (.NAME.partial.png) and renamed into place when complete.
 
