@@ -735,7 +735,8 @@ fn a_run_that_reaches_its_target_in_the_middle_of_a_collapse_says_so() {
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(
-        out.contains("\nrun: stopped by collisions_per_particle at t = "),
+        out.contains("\nrun: ended at t = ")
+            && out.contains(" (stop_reason: collisions_per_particle)\n"),
         "{out}"
     );
     assert!(

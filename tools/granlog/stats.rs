@@ -160,7 +160,7 @@ pub fn render_stats(path: &Path, s: &Stats) -> String {
         ))
     );
     if let Some((reason, t)) = s.end {
-        let _ = writeln!(o, "run: stopped by {reason} at t = {t}");
+        let _ = writeln!(o, "run: ended at t = {t} (stop_reason: {reason})");
     }
     for (t, message) in &s.warnings {
         let _ = writeln!(o, "run warned at t = {t}: {message}");
