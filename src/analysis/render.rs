@@ -778,12 +778,23 @@ fn write_png(
     dims: (u32, u32),
     draw: impl FnOnce(&Area<BitMapBackend<'_>>) -> Drawn,
 ) -> Result<()> {
+    let buf = paint(path, dims, draw)?;
+    save_png(path, &buf, dims)
+}
+
+/// The pixels (RGB) of a picture of size `dims` drawn by `draw`, for the file `path`
+/// (named in errors).
+fn paint(
+    path: &Path,
+    dims: (u32, u32),
+    draw: impl FnOnce(&Area<BitMapBackend<'_>>) -> Drawn,
+) -> Result<Vec<u8>> {
     let mut buf = vec![255u8; dims.0 as usize * dims.1 as usize * 3];
     {
         let area = BitMapBackend::with_buffer(&mut buf, dims).into_drawing_area();
         draw(&area).map_err(|m| draw_error(path, m))?;
     }
-    save_png(path, &buf, dims)
+    Ok(buf)
 }
 
 /// Draws an SVG of size `dims` with `draw`, in memory, and writes it to `path`.
@@ -1362,10 +1373,11 @@ struct Canvas<'a> {
     scene: Scene,
     mass: f64,
     size: u32,
+    /// The montage of two tiles or more (none: no tiles, or one, whose montage is
+    /// that state's picture, since a tile of a montage's size has no room for its
+    /// title).
     montage: Option<Montage>,
-    /// The plan has one tile: the montage is that state's picture (one tile of a
-    /// montage's size has no room for its title), written here.
-    one_tile: bool,
+    /// The one tile's montage, once written.
     montage_copy: Option<PathBuf>,
     written: Vec<(usize, PathBuf)>,
 }
@@ -1391,15 +1403,15 @@ impl Canvas<'_> {
         let pixels = disk_pixels(snap, &self.scene, self.size).map_err(|m| draw_error(&path, m))?;
         let layout = PictureLayout::new(self.size);
         let scene = &self.scene;
-        write_png(&path, layout.dims(), |area| {
+        let image = paint(&path, layout.dims(), |area| {
             draw_picture(area, &pixels, scene, &heading, layout)
         })?;
+        save_png(&path, &image, layout.dims())?;
         self.written.push((k, path));
-        if self.one_tile && picture.tile.is_some() {
+        if picture.tile.is_some() && self.montage.is_none() {
+            // The plan's one tile: the montage is this picture.
             let copy = self.dir.join("montage.png");
-            write_png(&copy, layout.dims(), |area| {
-                draw_picture(area, &pixels, scene, &heading, layout)
-            })?;
+            save_png(&copy, &image, layout.dims())?;
             self.montage_copy = Some(copy);
         }
         if let (Some(tile), Some(montage)) = (picture.tile, self.montage.as_mut()) {
@@ -1441,7 +1453,6 @@ pub fn render_log(
         mass: stats.config.mass,
         size,
         montage,
-        one_tile: plan.tiles == 1,
         montage_copy: None,
         written: Vec::new(),
     };
