@@ -3,6 +3,13 @@
 //! removed, rescaled so that the kinetic temperature is exactly T0. All from the seed:
 //! positions are drawn first (two uniforms per attempt), then velocities (one
 //! Box–Muller pair per disk).
+//!
+//! The disks are numbered by x once placed, before their velocities are drawn (ids
+//! 0 … N−1 from left to right): the parallel engine's strips are ranges of x, so each
+//! strip's disks then hold one range of ids, and the per-disk arrays' cache lines (eight
+//! disks to a line of cell coordinates or queue times) are written by one thread, not
+//! by both (two threads at N = 10⁶ ran 6 % faster, serial runs no slower;
+//! docs/performance.md). Since granlog 0.2.0; 0.1.0 kept the placement order.
 
 use crate::config::Config;
 use crate::engine::cells::CellGrid;
@@ -20,9 +27,16 @@ pub fn initial_state(config: &Config) -> Result<InitialState> {
     let bx = PeriodicBox {
         l: crate::physics::theory::box_length(config.n, config.eta, config.sigma),
     };
-    let pos = place_disks(config, &bx, &mut rng)?;
+    let mut pos = place_disks(config, &bx, &mut rng)?;
+    number_by_x(&mut pos);
     let vel = maxwell_velocities(config.n as usize, config.t0, config.mass, &mut rng);
     Ok(InitialState { pos, vel })
+}
+
+/// Orders the positions by x (by y where x ties: an order that depends on the
+/// positions alone).
+fn number_by_x(pos: &mut [Vec2]) {
+    pos.sort_unstable_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
 }
 
 fn place_disks(config: &Config, bx: &PeriodicBox, rng: &mut Rng) -> Result<Vec<Vec2>> {
@@ -113,6 +127,15 @@ mod tests {
         assert!(p.length() < 1e-12, "momentum {p}");
         let t: f64 = s.vel.iter().map(|v| v.length_squared()).sum::<f64>() / (2.0 * 2000.0);
         assert!((t - 1.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn the_disks_are_numbered_from_left_to_right() {
+        let s = initial_state(&small(3000, 0.2, 9)).unwrap();
+        assert!(s.pos.windows(2).all(|w| w[0].x <= w[1].x));
+        // The velocities are drawn after the numbering, one pair per id: no order in x.
+        let left: f64 = s.vel[..1500].iter().map(|v| v.x).sum();
+        assert!(left.abs() < 4.0 * 1500f64.sqrt(), "{left}");
     }
 
     #[test]

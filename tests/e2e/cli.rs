@@ -357,6 +357,35 @@ fn rerun_from_a_log_gives_the_same_bytes() {
     assert_eq!(o.status.code(), Some(2));
     let o = granlog(&["run", "--from", "missing.mcap", "-q"], &dir);
     assert_eq!(o.status.code(), Some(2));
+    // A log of this version is rerun without a word about versions; one of another
+    // version is rerun with a note that the same config may give another log.
+    let o = granlog(&["run", "--from", "a.mcap", "--out", "c.mcap"], &dir);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(
+        !stderr(&o).contains("recorded by granlog"),
+        "{}",
+        stderr(&o)
+    );
+    let old =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/format-v4.mcap");
+    let o = granlog(
+        &[
+            "run",
+            "--from",
+            old.to_str().unwrap(),
+            "--out",
+            "d.mcap",
+            "--until-cpp",
+            "1",
+        ],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let note = format!(
+        "was recorded by granlog 0.1.0; this is granlog {}",
+        env!("CARGO_PKG_VERSION")
+    );
+    assert!(stderr(&o).contains(&note), "{}", stderr(&o));
 }
 
 #[test]

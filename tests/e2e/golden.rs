@@ -33,8 +33,10 @@ fn a_fresh_recording_equals_the_golden_log() {
 }
 
 /// The golden log as an older format version wrote it (`tests/fixtures/format-vK.mcap`)
-/// holds the same records, samples and snapshots as the format-4 golden log, read with
-/// today's reader (only the version, units and message times differ).
+/// holds the same records, samples and snapshots as the format-4 golden log of granlog
+/// 0.1.0 (`tests/fixtures/format-v4.mcap`), read with today's reader (only the version,
+/// units and message times differ). (From 0.2.0 the disks are numbered otherwise, so
+/// today's golden log holds another run of the same config.)
 fn reads_as_the_golden_log(fixture: &str) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests");
     let options = DiffOptions {
@@ -53,7 +55,7 @@ fn reads_as_the_golden_log(fixture: &str) {
         ..DiffOptions::default()
     };
     let old = root.join(fixture);
-    let report = diff_logs(&old, &root.join("golden/golden.mcap"), &options).unwrap();
+    let report = diff_logs(&old, &root.join("fixtures/format-v4.mcap"), &options).unwrap();
     assert!(report.equal(), "{fixture}: {report:#?}");
     assert_eq!(report.collisions.0, 3000);
     let summary = granlog::log::read_log(&old, |_| Ok(granlog::log::Flow::Continue)).unwrap();
@@ -71,4 +73,15 @@ fn a_format_2_log_reads_as_the_same_recording() {
 #[test]
 fn a_format_3_log_reads_as_the_same_recording() {
     reads_as_the_golden_log("fixtures/format-v3.mcap");
+}
+
+/// A log of an earlier version verifies with this one: everything but the initial state
+/// (which only the version that drew it regenerates) is recomputed from the log.
+#[test]
+fn a_log_of_granlog_0_1_0_verifies() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
+    let v = granlog::analysis::verify::verify_log(&root.join("format-v4.mcap"), |_| {}).unwrap();
+    assert!(v.mismatch.is_none(), "{:?}", v.mismatch);
+    assert!(!v.initial_state_regenerated);
+    assert_eq!((v.collisions, v.snapshots), (3000, 5));
 }

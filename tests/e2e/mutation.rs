@@ -337,15 +337,19 @@ fn recover_keeps_an_end_message_only_if_it_holds() {
 #[test]
 fn a_collision_time_one_ulp_off_does_not_verify() {
     let o = original("constant-tc-100");
-    assert_eq!(o.parsed.messages[36].topic, "/collisions");
-    let batch = granlog::log::CollisionBatch::decode(&o.parsed.messages[36].data).unwrap();
+    // The campaign's message 36, or the first collision batch after it (the messages'
+    // order follows the run, which the version may change).
+    let m = (36..o.parsed.messages.len())
+        .find(|&k| o.parsed.messages[k].topic == "/collisions")
+        .unwrap();
+    let batch = granlog::log::CollisionBatch::decode(&o.parsed.messages[m].data).unwrap();
     for r in (0..batch.len().min(40)).step_by(3).chain([24]) {
         for up in [true, false] {
             let bytes = edited(o, Ending::Finished, |p| {
-                let mut b = granlog::log::CollisionBatch::decode(&p.messages[36].data).unwrap();
+                let mut b = granlog::log::CollisionBatch::decode(&p.messages[m].data).unwrap();
                 let bits = b.t[r].to_bits();
                 b.t[r] = f64::from_bits(if up { bits + 1 } else { bits - 1 });
-                b.encode(&mut p.messages[36].data);
+                b.encode(&mut p.messages[m].data);
             });
             let v = holds(
                 o,

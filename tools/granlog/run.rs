@@ -273,16 +273,40 @@ fn law_from_args(args: &RunArgs, current: Law) -> Result<Law> {
 
 /// The config recorded in a log's `/run` start message.
 fn config_of_log(log: &std::path::Path) -> Result<Config> {
-    let mut config = None;
+    Ok(start_of_log(log)?.0)
+}
+
+/// The config and the program version (if it says) of a log's `/run` start message.
+fn start_of_log(log: &std::path::Path) -> Result<(Config, Option<String>)> {
+    let mut start = None;
     read_log(log, |msg| {
-        config = granlog::analysis::replay::start_config(log, msg)?;
-        Ok(if config.is_some() {
-            Flow::Stop
-        } else {
-            Flow::Continue
-        })
+        if let Some(config) = granlog::analysis::replay::start_config(log, msg)? {
+            let version = msg.run().ok().and_then(|v| {
+                v.get("version")
+                    .and_then(serde_json::Value::as_str)
+                    .map(String::from)
+            });
+            start = Some((config, version));
+            return Ok(Flow::Stop);
+        }
+        Ok(Flow::Continue)
     })?;
-    config.ok_or_else(|| Error::bad_log(log, "no /run start message with a config"))
+    start.ok_or_else(|| Error::bad_log(log, "no /run start message with a config"))
+}
+
+/// What `run --from LOG` says when LOG was recorded by another version: the same
+/// config and seed give the same log only within one version.
+fn other_version_note(log: &Path, version: Option<&str>) -> Option<String> {
+    let ours = env!("CARGO_PKG_VERSION");
+    (version != Some(ours)).then(|| {
+        format!(
+            "granlog: note: {} was recorded by granlog {}; this is granlog {ours}, whose \
+             run of the same config can differ from it (the same config, seed and version \
+             give the same log)",
+            log.display(),
+            version.unwrap_or("of an unknown version")
+        )
+    })
 }
 
 /// A continuation is the recorded run's: `--resume` refuses a flag that changes what
@@ -491,6 +515,12 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
     if !args.quiet {
         for w in config.warnings() {
             crate::say(&format!("granlog: warning: {w}"));
+        }
+        if let Some(log) = &args.from {
+            let (_, version) = start_of_log(log)?;
+            if let Some(note) = other_version_note(log, version.as_deref()) {
+                crate::say(&note);
+            }
         }
     }
     let control = Control {
