@@ -105,9 +105,9 @@ pub fn ensure_font() -> Result<()> {
 /// What [`render_log`] draws.
 #[derive(Debug, Clone)]
 pub struct RenderOptions {
-    /// Snapshots to draw, by collisions per particle 2C/N: each mark picks the snapshots
-    /// within half a snapshot spacing of it. Empty: every snapshot, unless `times` are
-    /// given.
+    /// Snapshots to draw, by collisions per particle 2C/N: each mark picks the snapshot
+    /// nearest it, within half a snapshot spacing. Empty: every snapshot, unless `times`
+    /// are given.
     pub marks: Vec<f64>,
     /// Simulated times whose exact state is rebuilt from the log
     /// ([`crate::analysis::replay::state_at`]) and drawn like a snapshot.
@@ -298,17 +298,16 @@ fn check_finite(key: &str, values: &[f64]) -> Result<()> {
     }
 }
 
-/// The snapshots (indices into `snapshots`) within `tolerance` of a mark, and the marks
-/// with none.
+/// The snapshots (indices into `snapshots`) nearest the marks, one per mark within
+/// `tolerance` ([`crate::analysis::stats::nearest_to_marks`]), and the marks with none.
 fn match_marks(
     snapshots: &[SnapshotStats],
     marks: &[f64],
     tolerance: f64,
 ) -> (Vec<usize>, Vec<f64>) {
     let near = |m: f64, s: &SnapshotStats| crate::analysis::stats::near_mark(m, s.cpp, tolerance);
-    let matched = (0..snapshots.len())
-        .filter(|&k| marks.iter().any(|&m| near(m, &snapshots[k])))
-        .collect();
+    let cpp: Vec<f64> = snapshots.iter().map(|s| s.cpp).collect();
+    let matched = crate::analysis::stats::nearest_to_marks(marks, &cpp, tolerance);
     let missing = marks
         .iter()
         .copied()

@@ -90,6 +90,56 @@ fn temperature_from_records_and_theory_columns() {
     assert_eq!(cpps, vec![0.0, 30.0]);
 }
 
+/// A run stopped by time early on has two snapshots within half a spacing of 2C/N = 0
+/// (its initial one and its end at t = 2): the mark takes the nearest, in stats and in
+/// render, where both were taken.
+#[test]
+fn a_mark_takes_one_snapshot_even_with_two_near_it() {
+    let dir = temp_dir("stats-one-mark");
+    let path = dir.join("early.mcap");
+    let mut config = small(400, 0.1, Law::PAPER, 40.0, 53);
+    config.stop = granlog::config::StopConfig {
+        until_time: Some(2.0),
+        ..Default::default()
+    };
+    record(&path, &config);
+    let all = log_stats(&path, &StatsOptions::default(), |_| {}).unwrap();
+    assert_eq!(all.snapshots.len(), 2);
+    assert!(all.snapshots[1].cpp > 0.0 && all.snapshots[1].cpp < 5.0);
+    let one = |m: f64| {
+        let opts = StatsOptions {
+            marks_cpp: vec![m],
+            ..StatsOptions::default()
+        };
+        let s = log_stats(&path, &opts, |_| {}).unwrap();
+        s.snapshots.iter().map(|x| x.index).collect::<Vec<_>>()
+    };
+    assert_eq!(one(0.0), vec![Some(0)]);
+    assert_eq!(one(4.0), vec![Some(1)]);
+    let o = Command::new(env!("CARGO_BIN_EXE_granlog"))
+        .args([
+            "render",
+            "early.mcap",
+            "--out",
+            "fig",
+            "--marks",
+            "0",
+            "--size",
+            "200",
+        ])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(dir.join("fig/snapshot_0000.png").exists());
+    assert!(!dir.join("fig/snapshot_0001.png").exists());
+}
+
 #[test]
 fn stats_command_text_json_csv_and_bad_files() {
     let dir = temp_dir("stats-cli");

@@ -38,7 +38,7 @@ pub struct RenderArgs {
     #[arg(long, short, value_name = "DIR")]
     out: PathBuf,
     /// Snapshots to draw, by collisions per particle 2C/N (comma-separated; each picks the
-    /// snapshots within half a snapshot spacing); default: every snapshot (at most 12
+    /// snapshot nearest it, within half a snapshot spacing); default: every snapshot (at most 12
     /// pictures without --frames, spread evenly), or none if --times is given.
     #[arg(
         long,

@@ -22,7 +22,8 @@ pub struct StatsArgs {
     /// Also write the full tables as CSV files into this directory.
     #[arg(long, value_name = "DIR")]
     csv: Option<PathBuf>,
-    /// Analyse only the snapshots nearest these collisions per particle (comma-separated).
+    /// Analyse only the snapshot nearest each of these collisions per particle, within half
+    /// a snapshot spacing (comma-separated).
     #[arg(long, value_name = "CPP,...", value_delimiter = ',')]
     marks: Vec<f64>,
     /// Also analyse the exact states at these simulated times, rebuilt from the log

@@ -30,8 +30,8 @@ pub struct StatsOptions {
     pub speed_bins: usize,
     /// Cluster link distance, in diameters.
     pub cluster_cutoff: f64,
-    /// Analyse only the snapshots within half a snapshot spacing of these collisions per
-    /// particle; all if empty.
+    /// Analyse only the snapshot nearest each of these collisions per particle, within
+    /// half a snapshot spacing ([`nearest_to_marks`]); all if empty.
     pub marks_cpp: Vec<f64>,
 }
 
@@ -206,6 +206,24 @@ pub fn mark_tolerance(c: &Config) -> f64 {
 /// Whether a snapshot at `cpp` collisions per particle answers `mark`.
 pub fn near_mark(mark: f64, cpp: f64, tolerance: f64) -> bool {
     (mark - cpp).abs() <= tolerance
+}
+
+/// The snapshots (indices into `cpp`, their collisions per particle) that answer
+/// `marks`: for each mark the nearest within `tolerance` (of two as near, the earlier),
+/// in log order, each once. So a mark takes one snapshot, even where two lie within the
+/// tolerance (a run that took only its first and last snapshots).
+pub fn nearest_to_marks(marks: &[f64], cpp: &[f64], tolerance: f64) -> Vec<usize> {
+    let mut chosen: Vec<usize> = marks
+        .iter()
+        .filter_map(|&m| {
+            (0..cpp.len())
+                .filter(|&k| near_mark(m, cpp[k], tolerance))
+                .min_by(|&a, &b| (m - cpp[a]).abs().total_cmp(&(m - cpp[b]).abs()))
+        })
+        .collect();
+    chosen.sort_unstable();
+    chosen.dedup();
+    chosen
 }
 
 /// The marks that no snapshot (at `cpp` collisions per particle each) answers.
@@ -507,6 +525,17 @@ pub fn log_stats(
                 .collect(),
             below_g_star: step_law.map(|_| below as f64 / records.max(1) as f64),
         });
+    if !options.marks_cpp.is_empty() {
+        // Every snapshot within the tolerance was analysed; the nearest ones are kept.
+        let cpp: Vec<f64> = snapshots.iter().map(|s| s.cpp).collect();
+        let tolerance = mark_tolerance(&config);
+        let keep = nearest_to_marks(&options.marks_cpp, &cpp, tolerance);
+        let mut k = 0;
+        snapshots.retain(|_| {
+            k += 1;
+            keep.contains(&(k - 1))
+        });
+    }
     Ok(Stats {
         eos_elastic: theory::compressibility(config.eta),
         g2,
@@ -529,4 +558,28 @@ pub fn log_stats(
             .collect(),
         config,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_mark_takes_the_one_snapshot_nearest_it() {
+        // Only the first and last snapshots (tolerance: any): the nearest one.
+        let cpp = [0.0, 0.3];
+        assert_eq!(nearest_to_marks(&[0.0], &cpp, f64::INFINITY), vec![0]);
+        assert_eq!(nearest_to_marks(&[0.2], &cpp, f64::INFINITY), vec![1]);
+        assert_eq!(
+            nearest_to_marks(&[0.0, 0.25], &cpp, f64::INFINITY),
+            vec![0, 1]
+        );
+        // Every 50 cpp: two marks near one snapshot take it once; a tie takes the earlier;
+        // a mark too far takes none.
+        let cpp = [0.0, 50.0, 100.0, 150.0];
+        assert_eq!(nearest_to_marks(&[49.0, 51.0], &cpp, 25.0), vec![1]);
+        assert_eq!(nearest_to_marks(&[75.0], &cpp, 25.0), vec![1]);
+        assert_eq!(nearest_to_marks(&[200.0], &cpp, 25.0), Vec::<usize>::new());
+        assert_eq!(nearest_to_marks(&[150.0, 0.0], &cpp, 25.0), vec![0, 3]);
+    }
 }
