@@ -260,6 +260,15 @@ fn a_recovered_logs_unknown_counts_are_told_as_unknown() {
         let line = format!("metadata end.{key}: unknown (a recovered log) vs ");
         assert!(out.contains(&line), "{key}: {out}");
     }
+    // The verdict: what the recovered copy holds is the original's beginning.
+    assert!(
+        out.contains("the runs agree as far as A goes: A holds the first ")
+            && out.contains(" of B's 4000 collision records, and its energy samples and snapshots are B's first ones"),
+        "{out}"
+    );
+    let o = diff(&dir, &["a.mcap", "r.mcap"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("the runs agree as far as B goes"), "{out}");
     // Two recovered copies agree on what they do not know.
     let o = crate::common::granlog(&["recover", "cut.mcap.partial", "s.mcap"], &dir);
     assert_eq!(o.status.code(), Some(0), "{}", crate::common::stderr(&o));

@@ -131,6 +131,24 @@ fn verb(n: u64) -> &'static str {
     }
 }
 
+/// Whether one log's collision records, energy samples and snapshots are the other's
+/// first ones, that log holding fewer records (a cut or recovered copy, or the same run
+/// stopped earlier): the shorter's name and the longer's.
+fn prefix_of(r: &DiffReport) -> Option<(&'static str, &'static str)> {
+    let agree = r.continuation.is_none()
+        && r.first_divergence
+            .as_ref()
+            .is_none_or(|d| d.field == "length")
+        && r.differing_records == 0
+        && r.differing_samples.0 == 0
+        && r.differing_snapshots.0 == 0;
+    match r.collisions {
+        (a, b) if agree && a < b => Some(("A", "B")),
+        (a, b) if agree && b < a => Some(("B", "A")),
+        _ => None,
+    }
+}
+
 fn render_report(r: &DiffReport) -> String {
     let mut o = String::new();
     for (k, a, b) in &r.metadata {
@@ -243,6 +261,17 @@ fn render_report(r: &DiffReport) -> String {
             c.compared,
             crate::plural(c.paired_samples, "energy sample"),
             crate::plural(c.paired_snapshots, "snapshot")
+        );
+    } else if let Some((short, long)) = prefix_of(r) {
+        // A cut, recovered or shorter run of the same experiment.
+        let (k, m) = (
+            r.collisions.0.min(r.collisions.1),
+            r.collisions.0.max(r.collisions.1),
+        );
+        let _ = writeln!(
+            o,
+            "the runs agree as far as {short} goes: {short} holds the first {k} of {long}'s {m} \
+             collision records, and its energy samples and snapshots are {long}'s first ones"
         );
     } else if !r.equal() && physics_agrees {
         let _ = writeln!(
