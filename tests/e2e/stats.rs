@@ -116,8 +116,8 @@ fn a_mark_takes_one_snapshot_even_with_two_near_it() {
     };
     assert_eq!(one(0.0), vec![Some(0)]);
     assert_eq!(one(4.0), vec![Some(1)]);
-    let o = Command::new(env!("CARGO_BIN_EXE_granlog"))
-        .args([
+    let o = crate::common::granlog(
+        &[
             "render",
             "early.mcap",
             "--out",
@@ -126,16 +126,10 @@ fn a_mark_takes_one_snapshot_even_with_two_near_it() {
             "0",
             "--size",
             "200",
-        ])
-        .current_dir(&dir)
-        .output()
-        .unwrap();
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
+        ],
+        &dir,
     );
+    assert_eq!(o.status.code(), Some(0), "{}", crate::common::stderr(&o));
     assert!(dir.join("fig/snapshot_0000.png").exists());
     assert!(!dir.join("fig/snapshot_0001.png").exists());
 }
