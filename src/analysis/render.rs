@@ -243,20 +243,20 @@ struct Requested {
 /// Checks the marks and times of `options` and finds what the log has of them; an
 /// error if something was asked for and nothing of it is there.
 fn requested(stats: &Stats, options: &RenderOptions) -> Result<Requested> {
-    check_finite("marks", &options.marks)?;
+    crate::analysis::stats::check_marks(&options.marks)?;
     check_finite("times", &options.times)?;
     if options.times.iter().any(|&t| t < 0.0) {
         return Err(Error::argument("times", "must be at least 0"));
     }
     let mut warnings = Vec::new();
     let tolerance = crate::analysis::stats::mark_tolerance(&stats.config);
-    let (matched, missing) = match_marks(&stats.snapshots, &options.marks, tolerance);
-    if !missing.is_empty() {
-        warnings.push(format!(
-            "no snapshot near 2C/N = {} (the log's snapshots are at {})",
-            join_numbers(&missing, 6),
-            snapshot_list(&stats.snapshots)
-        ));
+    let matched = match_marks(&stats.snapshots, &options.marks, tolerance);
+    // Said as `stats --marks` says it.
+    if let Some((message, _)) = crate::analysis::stats::unanswered_marks(stats, &options.marks) {
+        warnings.push(message);
+    }
+    if let Some(message) = crate::analysis::stats::distant_marks(stats, &options.marks) {
+        warnings.push(message);
     }
     let end = last_time(stats);
     let (times, late) = split_times(&options.times, end);
@@ -299,21 +299,10 @@ fn check_finite(key: &str, values: &[f64]) -> Result<()> {
 }
 
 /// The snapshots (indices into `snapshots`) nearest the marks, one per mark within
-/// `tolerance` ([`crate::analysis::stats::nearest_to_marks`]), and the marks with none.
-fn match_marks(
-    snapshots: &[SnapshotStats],
-    marks: &[f64],
-    tolerance: f64,
-) -> (Vec<usize>, Vec<f64>) {
-    let near = |m: f64, s: &SnapshotStats| crate::analysis::stats::near_mark(m, s.cpp, tolerance);
+/// `tolerance` ([`crate::analysis::stats::nearest_to_marks`]).
+fn match_marks(snapshots: &[SnapshotStats], marks: &[f64], tolerance: f64) -> Vec<usize> {
     let cpp: Vec<f64> = snapshots.iter().map(|s| s.cpp).collect();
-    let matched = crate::analysis::stats::nearest_to_marks(marks, &cpp, tolerance);
-    let missing = marks
-        .iter()
-        .copied()
-        .filter(|&m| !snapshots.iter().any(|s| near(m, s)))
-        .collect();
-    (matched, missing)
+    crate::analysis::stats::nearest_to_marks(marks, &cpp, tolerance)
 }
 
 /// The last simulated time the log is known to reach: its last energy sample or
@@ -418,16 +407,6 @@ fn velocity_choice(snapshots: &[SnapshotStats], matched: &[usize]) -> Vec<usize>
         .into_iter()
         .filter(|&k| snapshots[k].velocity.temperature > 0.0)
         .collect()
-}
-
-/// The collisions per particle of the log's snapshots, for a message: all of them up to
-/// six, else the first three, an ellipsis and the last.
-fn snapshot_list(snapshots: &[SnapshotStats]) -> String {
-    let cpp: Vec<f64> = snapshots.iter().map(|s| s.cpp).collect();
-    if cpp.is_empty() {
-        return "none: the log holds no snapshot".into();
-    }
-    join_numbers(&cpp, 6)
 }
 
 /// A number for a message on a terminal: eight significant digits at most, in Rust's

@@ -169,7 +169,7 @@ fn marks_without_a_snapshot_are_named_and_none_left_is_an_error() {
     assert_eq!(
         lines,
         ["granlog: warning: no snapshot near 2C/N = 7777, 9000 \
-          (the log's snapshots are at 0, 10, 20, 30, 40)"]
+          (the log's snapshots are at 2C/N = 0, 10, 20, 30, 40)"]
     );
     assert_eq!(
         files_starting(&dir.join("some"), "snapshot_"),

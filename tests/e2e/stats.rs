@@ -132,6 +132,42 @@ fn a_mark_takes_one_snapshot_even_with_two_near_it() {
     assert_eq!(o.status.code(), Some(0), "{}", crate::common::stderr(&o));
     assert!(dir.join("fig/snapshot_0000.png").exists());
     assert!(!dir.join("fig/snapshot_0001.png").exists());
+    // A mark answered from afar (the run stopped before it) is said to be; one at a
+    // snapshot is not.
+    let o = crate::common::granlog(&["stats", "early.mcap", "--marks", "4"], &dir);
+    assert_eq!(o.status.code(), Some(0), "{}", crate::common::stderr(&o));
+    let note = "granlog: note: no snapshot at a mark: answered by the nearest snapshot: 2C/N = 4 by the one at ";
+    assert!(
+        crate::common::stderr(&o).contains(note),
+        "{}",
+        crate::common::stderr(&o)
+    );
+    let o = crate::common::granlog(&["stats", "early.mcap", "--marks", "0"], &dir);
+    assert!(
+        !crate::common::stderr(&o).contains("note"),
+        "{}",
+        crate::common::stderr(&o)
+    );
+    // Marks are collisions per particle: NaN and negative ones are refused, in one line.
+    for (cmd, bad) in [
+        ("stats", "-1"),
+        ("stats", "nan"),
+        ("render", "-1"),
+        ("render", "inf"),
+    ] {
+        let marks = format!("--marks={bad}");
+        let mut args = vec![cmd, "early.mcap", marks.as_str()];
+        if cmd == "render" {
+            args.extend(["--out", "fig2"]);
+        }
+        let o = crate::common::granlog(&args, &dir);
+        let err = crate::common::stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{cmd} {bad}: {err}");
+        assert!(
+            err.contains("--marks: must be finite numbers >= 0") && err.lines().count() == 1,
+            "{cmd} {bad}: {err}"
+        );
+    }
 }
 
 #[test]

@@ -298,11 +298,18 @@ fn start_of_log(log: &std::path::Path) -> Result<(Config, Option<String>)> {
 /// config and seed give the same log only within one version.
 fn other_version_note(log: &Path, version: Option<&str>) -> Option<String> {
     let ours = env!("CARGO_PKG_VERSION");
+    // What changed the runs of a config, by the version it changed them from.
+    let why = match version {
+        Some("0.1.0") => {
+            "which numbers the disks by x where 0.1.0 kept their placement order, so its run \
+             of the same config is another realization of the experiment, with other records"
+        }
+        _ => "whose run of the same config can differ from it",
+    };
     (version != Some(ours)).then(|| {
         format!(
-            "granlog: note: {} was recorded by granlog {}; this is granlog {ours}, whose \
-             run of the same config can differ from it (the same config, seed and version \
-             give the same log)",
+            "granlog: note: {} was recorded by granlog {}; this is granlog {ours}, {why} (the \
+             same config, seed and version give the same log)",
             log.display(),
             version.unwrap_or("of an unknown version")
         )

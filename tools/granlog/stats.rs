@@ -66,6 +66,9 @@ pub fn stats(args: StatsArgs) -> Result<Outcome> {
         }
         crate::say(&format!("granlog: warning: {message}"));
     }
+    if let Some(message) = granlog::analysis::stats::distant_marks(&stats, &args.marks) {
+        crate::say(&format!("granlog: note: {message}"));
+    }
     for &t in &args.times {
         if !(t.is_finite() && t >= 0.0) {
             return Err(Error::argument(

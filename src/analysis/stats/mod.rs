@@ -226,6 +226,54 @@ pub fn nearest_to_marks(marks: &[f64], cpp: &[f64], tolerance: f64) -> Vec<usize
     chosen
 }
 
+/// Refuses marks that are not collisions per particle: NaN, infinite or negative.
+pub fn check_marks(marks: &[f64]) -> Result<()> {
+    match marks.iter().find(|m| !(m.is_finite() && **m >= 0.0)) {
+        Some(m) => Err(Error::argument(
+            "marks",
+            format!("must be finite numbers >= 0 (collisions per particle, 2C/N), got {m}"),
+        )),
+        None => Ok(()),
+    }
+}
+
+/// The marks of `marks` that `stats`' snapshots answer only from afar (the nearest
+/// snapshot more than a hundredth of the snapshot spacing away: a run that stopped
+/// before the mark, say), said in one line (`2C/N = 25 is answered by the nearest
+/// snapshot, at 2C/N = 0.98`); `None` when every answered mark has a snapshot at it.
+pub fn distant_marks(stats: &Stats, marks: &[f64]) -> Option<String> {
+    let cpp = &stats.snapshot_cpp;
+    let tolerance = mark_tolerance(&stats.config);
+    let spacing = match stats.config.record.snapshot_every_cpp {
+        Some(s) => s,
+        None => cpp.iter().copied().fold(0.0, f64::max),
+    };
+    let close = (0.01 * spacing).max(4.0 / stats.config.n as f64);
+    let far: Vec<String> = marks
+        .iter()
+        .filter_map(|&m| {
+            let k = *nearest_to_marks(&[m], cpp, tolerance).first()?;
+            ((m - cpp[k]).abs() > close).then(|| {
+                format!(
+                    "2C/N = {m} by the one at {}",
+                    (cpp[k] * 100.0).round() / 100.0
+                )
+            })
+        })
+        .collect();
+    (!far.is_empty()).then(|| {
+        format!(
+            "no snapshot at {}: answered by the nearest snapshot: {}",
+            if far.len() == 1 {
+                "a mark"
+            } else {
+                "some marks"
+            },
+            far.join(", ")
+        )
+    })
+}
+
 /// The marks that no snapshot (at `cpp` collisions per particle each) answers.
 pub fn unmatched_marks(marks: &[f64], cpp: &[f64], tolerance: f64) -> Vec<f64> {
     marks
@@ -292,6 +340,7 @@ pub fn log_stats(
     options: &StatsOptions,
     mut progress: impl FnMut(u64),
 ) -> Result<Stats> {
+    check_marks(&options.marks_cpp)?;
     let mut config: Option<Config> = None;
     let mut samples: Vec<EnergySample> = Vec::new();
     let mut snapshots: Vec<SnapshotStats> = Vec::new();
