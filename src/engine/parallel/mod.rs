@@ -67,7 +67,8 @@ use crate::physics::geometry::Vec2;
 
 /// Fewest disks from which two threads run clearly faster than one (measured on two
 /// cores, 2026-12-25: ×1.02–1.10 at N = 10⁵, ×1.31–1.40 at 10⁶ and ×1.39–1.41 at 3·10⁶,
-/// recorded or not; docs/performance.md).
+/// recorded or not; with granlog 0.2.0 on a busier day ×1.30–1.34 at 10⁶ and 3·10⁶;
+/// docs/performance.md).
 pub const TWO_THREADS_FROM: u64 = 1_000_000;
 
 /// The threads a run of `n` disks uses unless told: two from [`TWO_THREADS_FROM`] disks
