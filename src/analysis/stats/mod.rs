@@ -239,8 +239,9 @@ pub fn check_marks(marks: &[f64]) -> Result<()> {
 
 /// The marks of `marks` that `stats`' snapshots answer only from afar (the nearest
 /// snapshot more than a hundredth of the snapshot spacing away: a run that stopped
-/// before the mark, say), said in one line (`2C/N = 25 is answered by the nearest
-/// snapshot, at 2C/N = 0.98`); `None` when every answered mark has a snapshot at it.
+/// before the mark, say), said in one line (`no snapshot at a mark: answered by the
+/// nearest snapshot: 2C/N = 25 by the one at 0.98`); `None` when every answered mark has
+/// a snapshot at it.
 pub fn distant_marks(stats: &Stats, marks: &[f64]) -> Option<String> {
     let cpp = &stats.snapshot_cpp;
     let tolerance = mark_tolerance(&stats.config);
