@@ -29,6 +29,18 @@ fn granlog(dir: &Path, args: &[&str]) -> Output {
         .unwrap()
 }
 
+/// Runs `granlog ARGS` in `dir`, which must succeed.
+fn granlog_ok(dir: &Path, args: &[&str]) -> Output {
+    let o = granlog(dir, args);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
+}
+
 /// The files in `dir` whose names start with `prefix`, sorted.
 fn files_starting(dir: &Path, prefix: &str) -> Vec<String> {
     let mut names: Vec<String> = std::fs::read_dir(dir)
@@ -58,17 +70,11 @@ fn render_writes_pictures_of_the_requested_size() {
     let dir = temp_dir("render");
     let path = dir.join("r.mcap");
     small_log(&dir);
-    let o = granlog(
+    let o = granlog_ok(
         &dir,
         &[
             "render", "r.mcap", "--out", "fig", "--size", "400", "--marks", "0,40",
         ],
-    );
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
     );
     assert!(
         o.stderr.is_empty(),
@@ -91,17 +97,11 @@ fn render_writes_pictures_of_the_requested_size() {
     assert_eq!(png_size(&montage), (418, 312));
     // One state: a tile (a montage of one, too narrow for its title) would cut the
     // title off; the montage is that state's picture.
-    let o = granlog(
+    granlog_ok(
         &dir,
         &[
             "render", "r.mcap", "--out", "one", "--size", "400", "--marks", "40",
         ],
-    );
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
     );
     assert_eq!(
         std::fs::read(dir.join("one/montage.png")).unwrap(),

@@ -271,11 +271,6 @@ fn law_from_args(args: &RunArgs, current: Law) -> Result<Law> {
     Ok(law)
 }
 
-/// The config recorded in a log's `/run` start message.
-fn config_of_log(log: &std::path::Path) -> Result<Config> {
-    Ok(start_of_log(log)?.0)
-}
-
 /// The config and the program version (if it says) of a log's `/run` start message.
 fn start_of_log(log: &std::path::Path) -> Result<(Config, Option<String>)> {
     let mut start = None;
@@ -355,12 +350,13 @@ fn resume_refusal(log: &Path, key: &str, was: &str, now: &str) -> Error {
     )
 }
 
-/// The config: defaults (or a log's), then the file, then the flags.
-fn build_config(args: &RunArgs) -> Result<Config> {
-    let mut c = match (&args.config, args.from.as_ref().or(args.resume.as_ref())) {
-        (_, Some(log)) => config_of_log(log)?,
-        (Some(path), None) => Config::from_file(path)?,
-        (None, None) => Config::default(),
+/// The config: defaults (or a log's), then the file, then the flags; and the version
+/// that recorded the log it was taken from, if it says.
+fn build_config(args: &RunArgs) -> Result<(Config, Option<String>)> {
+    let (mut c, version) = match (&args.config, args.from.as_ref().or(args.resume.as_ref())) {
+        (_, Some(log)) => start_of_log(log)?,
+        (Some(path), None) => (Config::from_file(path)?, None),
+        (None, None) => (Config::default(), None),
     };
     let recorded = c.clone();
     if let Some(v) = args.seed {
@@ -446,7 +442,7 @@ fn build_config(args: &RunArgs) -> Result<Config> {
         c.record.log_t_min = v;
     }
     c.validate()?;
-    Ok(c)
+    Ok((c, version))
 }
 
 /// Memory this machine has available, in bytes (Linux), if known.
@@ -482,7 +478,7 @@ fn cores_busy_elsewhere(cores: usize) -> Option<f64> {
 }
 
 pub fn run(args: RunArgs) -> Result<Outcome> {
-    let config = build_config(&args)?;
+    let (config, recorded_by) = build_config(&args)?;
     if args.print_config {
         crate::outln!("{}", config.to_json_pretty());
         return Ok(Outcome::Ok);
@@ -524,8 +520,7 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
             crate::say(&format!("granlog: warning: {w}"));
         }
         if let Some(log) = &args.from {
-            let (_, version) = start_of_log(log)?;
-            if let Some(note) = other_version_note(log, version.as_deref()) {
+            if let Some(note) = other_version_note(log, recorded_by.as_deref()) {
                 crate::say(&note);
             }
         }

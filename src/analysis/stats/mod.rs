@@ -580,11 +580,11 @@ pub fn log_stats(
         let cpp: Vec<f64> = snapshots.iter().map(|s| s.cpp).collect();
         let tolerance = mark_tolerance(&config);
         let keep = nearest_to_marks(&options.marks_cpp, &cpp, tolerance);
-        let mut k = 0;
-        snapshots.retain(|_| {
-            k += 1;
-            keep.contains(&(k - 1))
-        });
+        snapshots = std::mem::take(&mut snapshots)
+            .into_iter()
+            .enumerate()
+            .filter_map(|(k, s)| keep.contains(&k).then_some(s))
+            .collect();
     }
     Ok(Stats {
         eos_elastic: theory::compressibility(config.eta),
