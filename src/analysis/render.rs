@@ -23,6 +23,7 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::analysis::stats::{SnapshotStats, Stats};
+use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::log::{read_log, Flow, Snapshot, Topic};
 use crate::physics::restitution::Law;
@@ -161,7 +162,8 @@ pub struct Plan {
     pub pictures: Vec<Picture>,
     /// Tiles of the montage (0: no montage).
     pub tiles: usize,
-    /// The snapshots of the velocity plot, as indices into `Stats::snapshots`.
+    /// The snapshots of the velocity plot, as indices into `Stats::snapshots` (the states
+    /// rebuilt at chosen times join them as they are drawn: [`with_rebuilt`]).
     pub velocity: Vec<usize>,
     /// What was asked for and is not drawn, one line each (without a prefix).
     pub warnings: Vec<String>,
@@ -190,7 +192,10 @@ pub fn plan_render(stats: &Stats, options: &RenderOptions) -> Result<Plan> {
                 .into(),
         );
     }
-    if !stats.snapshots.is_empty() && stats.snapshots.iter().all(|x| x.cpp == 0.0) {
+    if !stats.snapshots.is_empty()
+        && stats.snapshots.iter().all(|x| x.cpp == 0.0)
+        && times.iter().all(|&t| t <= 0.0)
+    {
         warnings.push(
             "the log holds no snapshot after the initial one: clustering.png has nothing to \
              plot against 2C/N (the initial state's values are its dashed lines)"
@@ -222,7 +227,12 @@ pub fn plan_render(stats: &Stats, options: &RenderOptions) -> Result<Plan> {
     }
     Ok(Plan {
         tiles: tiles.len(),
-        velocity: velocity_choice(&stats.snapshots, &matched),
+        velocity: if times.is_empty() {
+            velocity_choice(&stats.snapshots, &matched)
+        } else {
+            // The rebuilt states join them when drawn ([`with_rebuilt`]).
+            matched
+        },
         pictures,
         warnings,
     })
@@ -391,6 +401,10 @@ fn spread(n: usize, k: usize) -> Vec<usize> {
         .collect()
 }
 
+/// Most states the velocity plot draws: more, spread evenly in time, would hide one
+/// another.
+pub const MAX_VELOCITY_CURVES: usize = 6;
+
 /// The snapshots of the velocity plot: those matched by marks, else the first after the
 /// start, the middle and the last one (all if there are at most three).
 fn velocity_choice(snapshots: &[SnapshotStats], matched: &[usize]) -> Vec<usize> {
@@ -402,11 +416,49 @@ fn velocity_choice(snapshots: &[SnapshotStats], matched: &[usize]) -> Vec<usize>
     } else {
         (0..n).collect()
     };
-    // c = v/v_T needs a temperature: disks all at rest have no distribution of c.
-    chosen
+    drawable_velocities(snapshots, chosen)
+}
+
+/// Of the `chosen` states (indices into `snapshots`, in time order), those with a
+/// velocity distribution — c = v/v_T needs a temperature: disks all at rest have none —
+/// at most [`MAX_VELOCITY_CURVES`], spread evenly.
+fn drawable_velocities(snapshots: &[SnapshotStats], chosen: Vec<usize>) -> Vec<usize> {
+    let chosen: Vec<usize> = chosen
         .into_iter()
         .filter(|&k| snapshots[k].velocity.temperature > 0.0)
+        .collect();
+    spread(chosen.len(), MAX_VELOCITY_CURVES)
+        .into_iter()
+        .map(|k| chosen[k])
         .collect()
+}
+
+/// The statistics the plots draw when states were rebuilt at chosen times: the log's
+/// snapshots and the `rebuilt` states together, in time order (a snapshot before a
+/// rebuilt state at its time), as `stats --times` lists them; and the velocity plot's
+/// states: the snapshots `velocity` chose (indices into `stats.snapshots`) and every
+/// rebuilt one, as indices into the merged list.
+pub fn with_rebuilt(
+    stats: &Stats,
+    velocity: &[usize],
+    rebuilt: Vec<SnapshotStats>,
+) -> (Stats, Vec<usize>) {
+    let mut tagged: Vec<(SnapshotStats, bool)> = stats
+        .snapshots
+        .iter()
+        .enumerate()
+        .map(|(k, s)| (s.clone(), velocity.contains(&k)))
+        .chain(rebuilt.into_iter().map(|s| (s, true)))
+        .collect();
+    // Stable: a snapshot keeps its place before a rebuilt state at its time.
+    tagged.sort_by(|a, b| a.0.t.total_cmp(&b.0.t));
+    let chosen = (0..tagged.len()).filter(|&k| tagged[k].1).collect();
+    let merged = Stats {
+        snapshots: tagged.into_iter().map(|(s, _)| s).collect(),
+        ..stats.clone()
+    };
+    let chosen = drawable_velocities(&merged.snapshots, chosen);
+    (merged, chosen)
 }
 
 /// A number for a message on a terminal: eight significant digits at most, in Rust's
@@ -1435,7 +1487,7 @@ pub fn render_log(
         written: Vec::new(),
     };
     draw_snapshots(path, plan, &mut canvas)?;
-    draw_states(path, plan, &mut canvas)?;
+    let rebuilt = draw_states(path, &stats.config, plan, &mut canvas)?;
     canvas.written.sort_by_key(|(k, _)| *k);
     let mut out = Rendered {
         files: canvas.written.into_iter().map(|(_, p)| p).collect(),
@@ -1446,7 +1498,12 @@ pub fn render_log(
         out.files.push(montage_path);
     }
     out.files.extend(canvas.montage_copy);
-    write_plots(stats, plan, dir, &mut out)?;
+    if rebuilt.is_empty() {
+        write_plots(stats, &plan.velocity, dir, &mut out)?;
+    } else {
+        let (merged, velocity) = with_rebuilt(stats, &plan.velocity, rebuilt);
+        write_plots(&merged, &velocity, dir, &mut out)?;
+    }
     Ok(out)
 }
 
@@ -1483,15 +1540,27 @@ fn draw_snapshots(path: &Path, plan: &Plan, canvas: &mut Canvas) -> Result<()> {
     Ok(())
 }
 
-/// Rebuilds and draws the plan's states at chosen times, one pass of the log each.
-fn draw_states(path: &Path, plan: &Plan, canvas: &mut Canvas) -> Result<()> {
+/// Rebuilds and draws the plan's states at chosen times, one pass of the log each; gives
+/// their statistics (with the options `granlog render` computes the snapshots' with), for
+/// the plots.
+fn draw_states(
+    path: &Path,
+    config: &Config,
+    plan: &Plan,
+    canvas: &mut Canvas,
+) -> Result<Vec<SnapshotStats>> {
+    let mut rebuilt = Vec::new();
     for (k, picture) in plan.pictures.iter().enumerate() {
         if let Source::Time(t) = picture.source {
             let (_, snap) = crate::analysis::replay::state_at(path, t)?;
             canvas.draw(k, picture, &snap)?;
+            let options = crate::analysis::stats::StatsOptions::default();
+            let mut at = crate::analysis::stats::state_stats(config, &snap, &options);
+            at.index = None; // rebuilt, not a recorded snapshot
+            rebuilt.push(at);
         }
     }
-    Ok(())
+    Ok(rebuilt)
 }
 
 /// Writes the three plots, each as PNG (at twice the nominal size, see [`Px`]) and SVG.
@@ -1515,8 +1584,9 @@ macro_rules! png_and_svg {
     }};
 }
 
-fn write_plots(stats: &Stats, plan: &Plan, dir: &Path, out: &mut Rendered) -> Result<()> {
-    let chosen = &plan.velocity;
+/// The plots of `stats`, the velocity plot of the states `chosen` (indices into
+/// `stats.snapshots`).
+fn write_plots(stats: &Stats, chosen: &[usize], dir: &Path, out: &mut Rendered) -> Result<()> {
     let temperature = png_and_svg!(dir, "temperature", TEMPERATURE_SIZE, |a, px| {
         plot_temperature(a, stats, px)
     });

@@ -258,6 +258,41 @@ fn times_draw_the_state_rebuilt_from_the_log() {
 }
 
 #[test]
+fn states_at_times_join_the_velocity_and_clustering_plots() {
+    let dir = temp_dir("render-times-plots");
+    let run = small_log(&dir);
+    let t = 0.5 * (run.snapshots[2].time + run.snapshots[3].time);
+    let arg = t.to_string();
+    let render = |out: &str, extra: &[&str]| {
+        let args = [&["render", "r.mcap", "--out", out, "--size", "300"], extra].concat();
+        granlog_ok(&dir, &args);
+        let read = |name: &str| std::fs::read_to_string(dir.join(out).join(name)).unwrap();
+        (read("velocity.svg"), read("clustering.svg"))
+    };
+    // One curve per state in the velocity plot's legend.
+    let curves = |svg: &str| svg.matches("a₂ = ").count();
+    let (velocity, clustering) = render("plain", &[]);
+    assert_eq!(curves(&velocity), 3, "first, middle and last snapshot");
+    let (velocity_t, clustering_t) = render("times", &["--times", &arg]);
+    assert_eq!(curves(&velocity_t), 1, "the rebuilt state only, as drawn");
+    // The state rebuilt between two snapshots is one more point on each clustering curve.
+    assert_ne!(clustering_t, clustering);
+    let (velocity_both, _) = render("both", &["--times", &arg, "--marks", "30"]);
+    assert_eq!(
+        curves(&velocity_both),
+        2,
+        "the marked snapshot and the rebuilt state"
+    );
+    // Many chosen states: at most six curves, spread in time.
+    let end = run.snapshots.last().unwrap().time;
+    let times: Vec<String> = (1..=8)
+        .map(|k| (end * k as f64 / 9.0).to_string())
+        .collect();
+    let (velocity_many, _) = render("many", &["--times", &times.join(",")]);
+    assert_eq!(curves(&velocity_many), 6);
+}
+
+#[test]
 fn frames_are_numbered_in_time_order_and_of_one_size() {
     let dir = temp_dir("render-frames");
     let run = small_log(&dir);

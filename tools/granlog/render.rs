@@ -19,7 +19,8 @@ Every picture shows the disks to scale, with x and y axes in units of the disk d
 sigma, coloured by their speed |v|/v_T (v_T the thermal speed of that state) on one fixed \
 colour scale, with N, eta, the law, t and 2C/N in its title. Besides the pictures: \
 montage.png (up to 12 of them, spread in time; of one, that picture) and the plots temperature, velocity and \
-clustering, as PNG (at twice their nominal size, for print) and SVG. Each file is written \
+clustering, as PNG (at twice their nominal size, for print) and SVG; the velocity plot shows \
+at most 6 of the chosen states, spread in time. Each file is written \
 under a hidden partial name (.NAME.partial.png) and renamed into place when complete.
 
 Movie: `granlog render LOG --out frames --frames` writes one frame per snapshot, \
@@ -49,7 +50,8 @@ pub struct RenderArgs {
     marks: Vec<f64>,
     /// Draw the exact state at these simulated times (comma-separated), rebuilt from the
     /// log: the last snapshot before each, then the collision records up to it. Written
-    /// as state_tT.png, labelled with its time.
+    /// as state_tT.png, labelled with its time; its f(c) and clustering join the plots
+    /// (the velocity plot then shows these states and the marked snapshots only).
     #[arg(
         long,
         value_name = "T,...",
