@@ -679,9 +679,8 @@ fn resuming_a_log_that_is_not_finalized_says_from_which_snapshot() {
         .expect("a cut with records past its last snapshot");
     std::fs::write(dir.join("late.mcap"), &bytes[..cut]).unwrap();
     let overlap = format!(
-        "its collisions {} to {} come after that snapshot and are simulated again",
-        point.snapshot.collisions + 1,
-        point.records_end
+        "its records of run indices {}..{} come after that snapshot and are simulated again",
+        point.snapshot.collisions, point.records_end
     );
     let said = resume_to("late.mcap", "300");
     assert_eq!(said.lines().count(), 1, "{said}");

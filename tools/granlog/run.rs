@@ -543,11 +543,10 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
             // Records past the snapshot (a killed or recovered run's) are simulated again.
             let overlap = if point.records_end > snap.collisions {
                 format!(
-                    "; its collisions {} to {} come after that snapshot and are simulated \
-                     again: its records up to the snapshot's, followed by the new log's, are \
-                     the uninterrupted run",
-                    snap.collisions + 1,
-                    point.records_end
+                    "; its records of run indices {}..{} come after that snapshot and are \
+                     simulated again: its records up to the snapshot's, followed by the new \
+                     log's, are the uninterrupted run",
+                    snap.collisions, point.records_end
                 )
             } else {
                 String::new()
