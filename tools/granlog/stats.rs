@@ -48,6 +48,7 @@ pub fn stats(args: StatsArgs) -> Result<Outcome> {
             "must be a finite number >= 1",
         ));
     }
+    granlog::analysis::stats::check_times(&args.times)?;
     let options = StatsOptions {
         bins_per_decade: args.bins_per_decade,
         marks_cpp: args.marks.clone(),
@@ -69,19 +70,7 @@ pub fn stats(args: StatsArgs) -> Result<Outcome> {
     if let Some(message) = granlog::analysis::stats::distant_marks(&stats, &args.marks) {
         crate::say(&format!("granlog: note: {message}"));
     }
-    for &t in &args.times {
-        if !(t.is_finite() && t >= 0.0) {
-            return Err(Error::argument(
-                "times",
-                format!("must be finite times >= 0, got {t}"),
-            ));
-        }
-        let (config, state) = granlog::analysis::replay::state_at(&args.log, t)?;
-        let mut at = granlog::analysis::stats::state_stats(&config, &state, &options);
-        at.index = None; // rebuilt, not a recorded snapshot
-        stats.snapshots.push(at);
-    }
-    stats.snapshots.sort_by(|a, b| a.t.total_cmp(&b.t));
+    granlog::analysis::stats::add_states_at(&args.log, &mut stats, &args.times, &options)?;
     if let Some(dir) = &args.csv {
         write_csv(dir, &stats)?;
     }

@@ -335,6 +335,39 @@ pub fn state_stats(c: &Config, snap: &Snapshot, options: &StatsOptions) -> Snaps
     }
 }
 
+/// Refuses times that are not finite or negative (`--times`), in one line.
+pub fn check_times(times: &[f64]) -> Result<()> {
+    match times.iter().find(|t| !(t.is_finite() && **t >= 0.0)) {
+        Some(t) => Err(Error::argument(
+            "times",
+            format!("must be finite times >= 0, got {t}"),
+        )),
+        None => Ok(()),
+    }
+}
+
+/// Adds to `stats` (of the log at `path`) the exact states at simulated `times`, each
+/// rebuilt from the log ([`crate::analysis::replay::state_at`]: the last snapshot before
+/// it, then the collision records up to it) and listed with the snapshots in time order,
+/// without an index (a snapshot keeps its place before a state at its time). Times must
+/// be finite and ≥ 0; a time past the log's end is refused by the replay.
+pub fn add_states_at(
+    path: &Path,
+    stats: &mut Stats,
+    times: &[f64],
+    options: &StatsOptions,
+) -> Result<()> {
+    check_times(times)?;
+    for &t in times {
+        let (config, state) = crate::analysis::replay::state_at(path, t)?;
+        let mut at = state_stats(&config, &state, options);
+        at.index = None; // rebuilt, not a recorded snapshot
+        stats.snapshots.push(at);
+    }
+    stats.snapshots.sort_by(|a, b| a.t.total_cmp(&b.t));
+    Ok(())
+}
+
 /// Computes the statistics of the log at `path`. `progress` gets the records read.
 pub fn log_stats(
     path: &Path,

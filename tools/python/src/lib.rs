@@ -234,30 +234,38 @@ fn state_at<'py>(py: Python<'py>, path: PathBuf, t: f64) -> PyResult<Bound<'py, 
 
 /// `granlog stats LOG --json`, as JSON text.
 #[pyfunction]
-#[pyo3(signature = (path, bins_per_decade=5, marks_cpp=Vec::new()))]
+#[pyo3(signature = (path, bins_per_decade=5, marks_cpp=Vec::new(), times=Vec::new()))]
 fn stats(
     py: Python<'_>,
     path: PathBuf,
     bins_per_decade: u32,
     marks_cpp: Vec<f64>,
+    times: Vec<f64>,
 ) -> PyResult<String> {
     if bins_per_decade == 0 || bins_per_decade > 1000 {
         return Err(PyValueError::new_err(format!(
             "bins_per_decade: must lie in [1, 1000], got {bins_per_decade}"
         )));
     }
+    granlog::analysis::stats::check_times(&times)
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
     let options = StatsOptions {
         bins_per_decade,
         marks_cpp: marks_cpp.clone(),
         ..StatsOptions::default()
     };
-    let s = py
+    let mut s = py
         .detach(|| log_stats(&path, &options, |_| {}))
         .map_err(py_err)?;
-    // As `granlog stats --marks`: marks that no snapshot answers are an error.
+    // As `granlog stats --marks`: marks that no snapshot answers are an error, unless
+    // times are asked for too.
     if let Some((message, true)) = granlog::analysis::stats::unanswered_marks(&s, &marks_cpp) {
-        return Err(LogError::new_err(format!("{}: {message}", path.display())));
+        if times.is_empty() {
+            return Err(LogError::new_err(format!("{}: {message}", path.display())));
+        }
     }
+    py.detach(|| granlog::analysis::stats::add_states_at(&path, &mut s, &times, &options))
+        .map_err(py_err)?;
     Ok(serde_json::to_string(&s).expect("stats serialise"))
 }
 

@@ -193,6 +193,28 @@ def test_arguments_are_checked_as_the_command_checks_them(cli, full):
     with pytest.raises(granlog.LogError, match="no snapshot near"):
         log.stats(marks_cpp=(500,))
     assert len(log.stats(marks_cpp=(20,))["snapshots"]) == 1
+    with pytest.raises(ValueError, match="times"):
+        log.stats(times=(-1.0,))
+    with pytest.raises(TypeError, match="number"):
+        log.state_at("5")
+    with pytest.raises(IndexError, match="snapshot -6 of 5"):
+        log.snapshots[-6]
+
+
+def test_stats_at_times_are_the_command_s(cli, full):
+    log = granlog.open(full)
+    t = 0.5 * (log.snapshots[1].t + log.snapshots[2].t)
+    st = log.stats(times=(t,))
+    ref = cli.json("stats", full, "--json", "--times", repr(t))
+    pd.testing.assert_frame_equal(st["snapshots"], pd.json_normalize(ref["snapshots"]), check_exact=True)
+    # The rebuilt state is listed with the snapshots, in time order, without an index.
+    snaps = st["snapshots"]
+    assert len(snaps) == len(log.snapshots) + 1 and snaps["t"].is_monotonic_increasing
+    assert snaps["index"].isna().sum() == 1 and snaps.loc[snaps["index"].isna(), "t"].item() == t
+    # With marks: the marked snapshot and the state; marks no snapshot answers are then
+    # not an error, as with the command.
+    assert len(log.stats(marks_cpp=(20,), times=(t,))["snapshots"]) == 2
+    assert len(log.stats(marks_cpp=(500,), times=(t,))["snapshots"]) == 1
 
 
 def test_temperature_uses_the_mass(cli):

@@ -35,9 +35,11 @@ PathType = Union[str, PathLike]
 
 
 def _time(t, name: str, default: Optional[float] = None) -> float:
-    """A time argument: a number (NaN refused), or `default` for None."""
+    """A time argument: a number (NaN and text refused), or `default` for None."""
     if t is None and default is not None:
         return default
+    if isinstance(t, (str, bytes)):
+        raise TypeError(f"{name}: must be a number, got {t!r}")
     t = float(t)
     if math.isnan(t):
         raise ValueError(f"{name}: must be a number, got NaN")
@@ -92,10 +94,11 @@ class _Snapshots(Sequence):
     def __getitem__(self, k):
         if isinstance(k, slice):
             return [self[i] for i in range(*k.indices(len(self)))]
+        asked = k
         if k < 0:
             k += len(self)
         if not 0 <= k < len(self):
-            raise IndexError(f"snapshot {k} of {len(self)}")
+            raise IndexError(f"snapshot {asked} of {len(self)}")
         return State(_granlog.snapshot(self._path, int(self.index[k])), self._mass)
 
     def __repr__(self) -> str:
@@ -186,19 +189,31 @@ class Log:
     def state_at(self, t: float) -> State:
         """The exact state at time t: the last snapshot before t, then every record up to
         t, applied with the engine's own collision function (`granlog replay --at`)."""
+        if isinstance(t, (str, bytes)):
+            raise TypeError(f"t: must be a number, got {t!r}")
         t = float(t)
         if not (math.isfinite(t) and t >= 0):
             raise ValueError(f"t: must be a finite time >= 0, got {t}")
         return State(_granlog.state_at(self.path, t), self.config.get("mass", 1.0))
 
-    def stats(self, bins_per_decade: int = 5, marks_cpp=()) -> Dict[str, object]:
+    def stats(self, bins_per_decade: int = 5, marks_cpp=(), times=()) -> Dict[str, object]:
         """`granlog stats` as DataFrames: `temperature` (T(t) against theory),
         `collisions` (per time bin), `snapshots` (one row per snapshot, a column per
         measure: `velocity.a2`, `velocity.tail_c2`, `clustering.largest_cluster`,
         `clustering.density_variance`, ...), and the rest (theory constants) as they
-        are. `marks_cpp` that no snapshot answers raise LogError, as `granlog stats
-        --marks` refuses them."""
-        s = json.loads(_granlog.stats(self.path, int(bins_per_decade), [float(m) for m in marks_cpp]))
+        are. `marks_cpp` (collisions per particle 2C/N) keeps only the snapshot nearest
+        each, as `granlog stats --marks`; marks that no snapshot answers raise LogError
+        (unless `times` are given). `times` adds a row for the exact state at each
+        simulated time, rebuilt from the log, as `granlog stats --times` (its `index`
+        is NaN: not a recorded snapshot)."""
+        s = json.loads(
+            _granlog.stats(
+                self.path,
+                int(bins_per_decade),
+                [float(m) for m in marks_cpp],
+                [_time(t, "times") for t in times],
+            )
+        )
         out: Dict[str, object] = {}
         # The tables as DataFrames, empty ones too (a log without collision records has
         # no collision bins; its impact_speeds is None).
