@@ -160,6 +160,56 @@ pub struct DiffReport {
     /// resumed from a snapshot): records were then paired by run index, energy samples
     /// and snapshots by time, over what both hold.
     pub continuation: Option<Continuation>,
+    /// Set when one log is the same run stopped earlier: its end sample and final
+    /// snapshot, taken at its stop, were paired by position with the other's next ones,
+    /// and are not counted as differences.
+    pub at_stop: Option<AtStop>,
+}
+
+/// What one log took at its stop, where the other went on (see [`DiffReport::at_stop`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AtStop {
+    /// The log that stopped earlier: "A" or "B".
+    pub log: String,
+    /// The time of its end sample, if that was paired with a later sample of the other.
+    pub end_sample: Option<f64>,
+    /// The time of its final snapshot, if that was paired with a later snapshot of the
+    /// other.
+    pub final_snapshot: Option<f64>,
+}
+
+/// A differing pair (of samples or snapshots) not yet counted: the one log's item at its
+/// stop, paired by position with the other's next one, unless the pass shows otherwise.
+#[derive(Debug, Clone)]
+struct HeldPair {
+    /// Whether A's item is the one at A's stop (else B's at B's).
+    a_stopped: bool,
+    /// The item's time in the stopped log, and in the other.
+    t: (f64, f64),
+    /// Its difference, and its message times' (count, description), as they would count.
+    difference: Option<String>,
+    times: (u64, Option<String>),
+    /// Pairs of this kind made before it (its place).
+    place: u64,
+}
+
+impl HeldPair {
+    /// Counts the pair as what it is: a difference.
+    fn count(self, samples: bool, report: &mut DiffReport) {
+        let slot = if samples {
+            &mut report.differing_samples
+        } else {
+            &mut report.differing_snapshots
+        };
+        if let Some(what) = self.difference {
+            slot.0 += 1;
+            slot.1.get_or_insert(what);
+        }
+        report.differing_times.0 += self.times.0;
+        if let Some(what) = self.times.1 {
+            report.differing_times.1.get_or_insert(what);
+        }
+    }
 }
 
 /// How two logs that begin at different collisions were paired.
@@ -199,6 +249,7 @@ impl DiffReport {
             && self.differing_samples.0 == 0
             && self.differing_snapshots.0 == 0
             && self.differing_times.0 == 0
+            && self.at_stop.is_none()
     }
 }
 
@@ -451,6 +502,11 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
     let continued_samples = leaving_out(&["events", "grid"]);
     let continued_snapshots = leaving_out(&["index"]);
     let mut held_snapshot: Option<(Owned, Snapshot)> = None;
+    // The last differing pair of samples and of snapshots that may be a log's items at
+    // its stop, and the pairs made so far.
+    let (mut stop_sample, mut stop_snapshot): (Option<HeldPair>, Option<HeldPair>) = (None, None);
+    let (mut sample_pairs, mut snapshot_pairs) = (0u64, 0u64);
+    let mut end_sample_t: (Option<f64>, Option<f64>) = (None, None);
     let summary_b = read_log(b, |msg| {
         let bad_b = |m: String| Error::bad_log(b, m);
         let times_b = (msg.log_time, msg.publish_time);
@@ -624,22 +680,53 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                         serde_json::from_slice(&ma.data).map_err(|e| bad_a(e.to_string()))?;
                     paired = Some((ma, sa));
                 }
+                if sb.grid == "end" {
+                    end_sample_t.1 = Some(sb.t);
+                }
                 if let Some((ma, sa)) = paired {
-                    compare_times(
-                        &mut report,
-                        options,
-                        &|| format!("energy sample at t = {}", sa.t),
-                        ((ma.log_time, ma.publish_time), times_b),
-                        (side_a.format, side_b.format),
-                    );
+                    if sa.grid == "end" {
+                        end_sample_t.0 = Some(sa.t);
+                    }
+                    if let Some(held) = stop_sample.take() {
+                        // A pair after it: it was no log's last sample.
+                        held.count(true, &mut report);
+                    }
                     let o = match report.continuation {
                         Some(_) => &continued_samples,
                         None => options,
                     };
-                    if let Some(what) = sample_difference(&sa, &sb, o) {
-                        report.differing_samples.0 += 1;
-                        report.differing_samples.1.get_or_insert(what);
+                    let times = ((ma.log_time, ma.publish_time), times_b);
+                    let formats = (side_a.format, side_b.format);
+                    let what = || format!("energy sample at t = {}", sa.t);
+                    let difference = sample_difference(&sa, &sb, o);
+                    // One log's end sample against the other's next one, later.
+                    let a_stopped = sa.grid == "end" && sb.grid != "end" && sb.t > sa.t;
+                    let b_stopped = sb.grid == "end" && sa.grid != "end" && sa.t > sb.t;
+                    if report.continuation.is_none()
+                        && difference.is_some()
+                        && (a_stopped || b_stopped)
+                    {
+                        let mut scratch = DiffReport::default();
+                        compare_times(&mut scratch, options, &what, times, formats);
+                        stop_sample = Some(HeldPair {
+                            a_stopped,
+                            t: if a_stopped {
+                                (sa.t, sb.t)
+                            } else {
+                                (sb.t, sa.t)
+                            },
+                            difference,
+                            times: scratch.differing_times,
+                            place: sample_pairs,
+                        });
+                    } else {
+                        compare_times(&mut report, options, &what, times, formats);
+                        if let Some(what) = difference {
+                            report.differing_samples.0 += 1;
+                            report.differing_samples.1.get_or_insert(what);
+                        }
                     }
+                    sample_pairs += 1;
                 }
             }
             Topic::Log => {
@@ -686,21 +773,44 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                     paired = Some((ma, sa));
                 }
                 if let Some((ma, sa)) = paired {
-                    compare_times(
-                        &mut report,
-                        options,
-                        &|| format!("snapshot {}", sa.index),
-                        ((ma.log_time, ma.publish_time), times_b),
-                        (side_a.format, side_b.format),
-                    );
                     let o = match report.continuation {
                         Some(_) => &continued_snapshots,
                         None => options,
                     };
-                    if let Some(what) = snapshot_difference(&sa, &sb, o) {
-                        report.differing_snapshots.0 += 1;
-                        report.differing_snapshots.1.get_or_insert(what);
+                    let times = ((ma.log_time, ma.publish_time), times_b);
+                    let formats = (side_a.format, side_b.format);
+                    let what = || format!("snapshot {}", sa.index);
+                    let difference = snapshot_difference(&sa, &sb, o);
+                    if let Some(held) = stop_snapshot.take() {
+                        // A pair after it: it was no log's last snapshot.
+                        held.count(false, &mut report);
                     }
+                    // The earlier of two snapshots at different times may be its log's
+                    // final one, at its stop: known once its end sample is seen (which
+                    // may come later in this pass), and no other pair follows.
+                    let a_stopped = sa.time < sb.time;
+                    if report.continuation.is_none() && difference.is_some() && sa.time != sb.time {
+                        let mut scratch = DiffReport::default();
+                        compare_times(&mut scratch, options, &what, times, formats);
+                        stop_snapshot = Some(HeldPair {
+                            a_stopped,
+                            t: if a_stopped {
+                                (sa.time, sb.time)
+                            } else {
+                                (sb.time, sa.time)
+                            },
+                            difference,
+                            times: scratch.differing_times,
+                            place: snapshot_pairs,
+                        });
+                    } else {
+                        compare_times(&mut report, options, &what, times, formats);
+                        if let Some(what) = difference {
+                            report.differing_snapshots.0 += 1;
+                            report.differing_snapshots.1.get_or_insert(what);
+                        }
+                    }
+                    snapshot_pairs += 1;
                 }
             }
         }
@@ -755,6 +865,12 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
         ));
     }
     report.collisions = (a_records, b_records);
+    resolve_stop(
+        &mut report,
+        (stop_sample, sample_pairs),
+        (stop_snapshot, snapshot_pairs),
+        end_sample_t,
+    );
     // A continuation's lengths differ by design: what both hold was compared.
     if report.first_divergence.is_none() && a_records != b_records && report.continuation.is_none()
     {
@@ -789,6 +905,51 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
         }
     }
     Ok(report)
+}
+
+/// Decides what the held pairs were: one log's end sample and final snapshot, taken at
+/// its stop where the other log went on (each its log's last of its kind, of the log
+/// that holds fewer collision records, or as many, all of them the other's first), or
+/// differences after all.
+fn resolve_stop(
+    report: &mut DiffReport,
+    (sample, samples): (Option<HeldPair>, u64),
+    (snapshot, snapshots): (Option<HeldPair>, u64),
+    end_sample_t: (Option<f64>, Option<f64>),
+) {
+    let (a, b) = report.collisions;
+    // Only where the records agree: of runs that differ, these are differences too.
+    let agree = report.first_divergence.is_none() && report.differing_records == 0;
+    let shorter = |held: &HeldPair| agree && if held.a_stopped { a <= b } else { b <= a };
+    let at_stop = |held: &Option<HeldPair>, pairs: u64| {
+        held.as_ref()
+            .filter(|h| h.place + 1 == pairs && shorter(h))
+            .map(|h| (h.a_stopped, h.t.0))
+    };
+    let end_sample = at_stop(&sample, samples);
+    // The final snapshot is at its log's end sample's time, and goes with the end sample
+    // held, if any, of the same log.
+    let final_snapshot = at_stop(&snapshot, snapshots)
+        .filter(|&(s, t)| if s { end_sample_t.0 } else { end_sample_t.1 } == Some(t))
+        .filter(|(s, _)| end_sample.is_none_or(|(e, _)| e == *s));
+    let stopped = end_sample.or(final_snapshot).map(|(s, _)| s);
+    if let Some(a_stopped) = stopped {
+        report.at_stop = Some(AtStop {
+            log: if a_stopped { "A" } else { "B" }.into(),
+            end_sample: end_sample.map(|(_, t)| t),
+            final_snapshot: final_snapshot.map(|(_, t)| t),
+        });
+    }
+    if end_sample.is_none() {
+        if let Some(h) = sample {
+            h.count(true, report);
+        }
+    }
+    if final_snapshot.is_none() {
+        if let Some(h) = snapshot {
+            h.count(false, report);
+        }
+    }
 }
 
 fn sample_difference(a: &EnergySample, b: &EnergySample, o: &DiffOptions) -> Option<String> {

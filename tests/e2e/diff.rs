@@ -276,3 +276,67 @@ fn a_recovered_logs_unknown_counts_are_told_as_unknown() {
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(!out.contains("unknown"), "{out}");
 }
+
+#[test]
+fn a_run_stopped_earlier_agrees_up_to_its_stop() {
+    // The same experiment stopped earlier (off its snapshot marks, then on a sample grid
+    // point): its end sample and final snapshot, taken at its stop, are no differences
+    // from the longer run's next ones.
+    let dir = temp_dir("diff-stopped-earlier");
+    let long = small(400, 0.2, Law::PAPER, 40.0, 3);
+    let mut short = long.clone();
+    short.stop.until_cpp = Some(27.0);
+    let mut at_time = long.clone();
+    at_time.stop = granlog::config::StopConfig {
+        until_time: Some(20.0),
+        ..Default::default()
+    };
+    record(&dir.join("long.mcap"), &long);
+    record(&dir.join("short.mcap"), &short);
+    let timed = record(&dir.join("timed.mcap"), &at_time);
+    assert_eq!(
+        timed.samples.iter().filter(|s| s.t == 20.0).count(),
+        2,
+        "a grid sample and the end sample at t = 20"
+    );
+    for (a, b, shorter, items) in [
+        ("short.mcap", "long.mcap", "A", "its end sample (t = "),
+        ("long.mcap", "short.mcap", "B", "its end sample (t = "),
+        (
+            "timed.mcap",
+            "long.mcap",
+            "A",
+            "its end sample (t = 20) and its final snapshot (t = 20)",
+        ),
+    ] {
+        let o = diff(&dir, &[a, b]);
+        assert_eq!(o.status.code(), Some(1), "{a} {b}");
+        let out = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            !out.contains("energy sample differs") && !out.contains("snapshot differs"),
+            "{a} {b}: {out}"
+        );
+        assert!(
+            out.contains(&format!("{shorter} stopped earlier: {items}"))
+                && out.contains("which went on: not compared"),
+            "{a} {b}: {out}"
+        );
+        assert!(
+            out.contains(&format!("the runs agree as far as {shorter} goes"))
+                && out.contains("its energy samples and snapshots before its stop are"),
+            "{a} {b}: {out}"
+        );
+        let json: serde_json::Value =
+            serde_json::from_slice(&diff(&dir, &["--json", a, b]).stdout).unwrap();
+        assert_eq!(json["at_stop"]["log"], shorter);
+        assert_eq!(json["differing_samples"][0], 0);
+    }
+    // A run of another seed stopped earlier: its end sample counts as a difference.
+    let mut other = short.clone();
+    other.seed = 4;
+    let other_run = record(&dir.join("other.mcap"), &other);
+    let json: serde_json::Value =
+        serde_json::from_slice(&diff(&dir, &["--json", "other.mcap", "long.mcap"]).stdout).unwrap();
+    assert_eq!(json["at_stop"], serde_json::Value::Null);
+    assert_eq!(json["differing_samples"][0], other_run.samples.len() as u64);
+}

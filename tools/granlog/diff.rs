@@ -239,6 +239,25 @@ fn render_report(r: &DiffReport) -> String {
             verb(*n)
         );
     }
+    if let Some(s) = &r.at_stop {
+        let items: Vec<String> = [
+            s.end_sample.map(|t| format!("its end sample (t = {t})")),
+            s.final_snapshot
+                .map(|t| format!("its final snapshot (t = {t})")),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
+        let other = if s.log == "A" { "B" } else { "A" };
+        let _ = writeln!(
+            o,
+            "{} stopped earlier: {}, taken at its stop, {} no counterpart in {other}, which went \
+             on: not compared",
+            s.log,
+            items.join(" and "),
+            if items.len() == 1 { "has" } else { "have" }
+        );
+    }
     if let (n, Some(first)) = &r.differing_times {
         let _ = writeln!(
             o,
@@ -268,10 +287,17 @@ fn render_report(r: &DiffReport) -> String {
             r.collisions.0.min(r.collisions.1),
             r.collisions.0.max(r.collisions.1),
         );
+        let stop = r.at_stop.as_ref().filter(|s| s.log == short);
+        let before = if stop.is_some() {
+            " before its stop"
+        } else {
+            ""
+        };
         let _ = writeln!(
             o,
             "the runs agree as far as {short} goes: {short} holds the first {k} of {long}'s {m} \
-             collision records, and its energy samples and snapshots are {long}'s first ones"
+             collision records, and its energy samples and snapshots{before} are {long}'s first \
+             ones"
         );
     } else if !r.equal() && physics_agrees {
         let _ = writeln!(
