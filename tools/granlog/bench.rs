@@ -212,9 +212,53 @@ fn knows_threads(exe: &std::path::Path) -> bool {
         .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).contains("--threads"))
 }
 
-/// Median over pairs of runs of the baseline's run time over ours: the speed-up.
-fn speedup(base: &[RunReport], ours: &[RunReport]) -> f64 {
-    median(
+/// A ratio over pairs of runs: its median, and its least and greatest value (on a
+/// shared machine one pair can be far from another; the median of the ratios need not
+/// be the ratio of the columns' medians).
+#[derive(Debug, Clone, Copy)]
+struct Spread {
+    median: f64,
+    min: f64,
+    max: f64,
+}
+
+impl Spread {
+    fn of(v: Vec<f64>) -> Self {
+        let (min, max) = v
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                (a.min(x), b.max(x))
+            });
+        Spread {
+            median: median(v),
+            min,
+            max,
+        }
+    }
+
+    /// `×1.234 (1.10–1.31)`: the median, then the range when the pairs differ.
+    fn times(&self) -> String {
+        if self.min == self.max {
+            format!("×{:.3}", self.median)
+        } else {
+            format!("×{:.3} ({:.2}–{:.2})", self.median, self.min, self.max)
+        }
+    }
+
+    /// `+6.0 % (−2.1 … +30.4)`, of a relative cost.
+    fn percent(&self) -> String {
+        let p = |x: f64| format!("{:+.1}", 100.0 * x).replace('-', "−");
+        if self.min == self.max {
+            format!("{} %", p(self.median))
+        } else {
+            format!("{} % ({} … {})", p(self.median), p(self.min), p(self.max))
+        }
+    }
+}
+
+/// The baseline's run time over ours, pair by pair: the speed-up.
+fn speedup(base: &[RunReport], ours: &[RunReport]) -> Spread {
+    Spread::of(
         base.iter()
             .zip(ours)
             .map(|(b, o)| b.run_seconds / o.run_seconds)
@@ -239,7 +283,7 @@ struct Row {
     rec_cps: f64,
     unrec_eps: f64,
     rec_eps: f64,
-    cost: f64,
+    cost: Spread,
     bytes: f64,
     rss_unrec: f64,
     rss_rec: f64,
@@ -251,8 +295,8 @@ struct Row {
 struct Baseline {
     unrec_cps: f64,
     rec_cps: f64,
-    speedup_unrec: f64,
-    speedup_rec: f64,
+    speedup_unrec: Spread,
+    speedup_rec: Spread,
     same_run: bool,
 }
 
@@ -370,7 +414,7 @@ pub fn bench(mut args: BenchArgs) -> Result<Outcome> {
                 unrec_eps: m(&unrec, |r| r.events_per_second),
                 rec_eps: m(&rec, |r| r.events_per_second),
                 // Each recorded run against the unrecorded run just before it.
-                cost: median(
+                cost: Spread::of(
                     unrec
                         .iter()
                         .zip(&rec)
@@ -398,9 +442,9 @@ pub fn bench(mut args: BenchArgs) -> Result<Outcome> {
     let (rows, raw) = result?;
 
     crate::outln!(
-        "granlog {} bench: step law (eps* = 0.6, g* = 0.1), T0 = 1, median of {} runs",
+        "granlog {} bench: step law (eps* = 0.6, g* = 0.1), T0 = 1, median of {}",
         env!("CARGO_PKG_VERSION"),
-        args.repeats
+        crate::plural(args.repeats as u64, "run")
     );
     crate::outln!();
     crate::outln!(
@@ -409,12 +453,12 @@ pub fn bench(mut args: BenchArgs) -> Result<Outcome> {
     crate::outln!("|---|---|---|---|---|---|---|---|");
     for r in &rows {
         crate::outln!(
-            "| {} | {} | {:.3} | {:.3} | {:+.1} % | {:.2} / {:.2} | {:.2} | {:.0} / {:.0} |",
+            "| {} | {} | {:.3} | {:.3} | {} | {:.2} / {:.2} | {:.2} | {:.0} / {:.0} |",
             r.label,
             args.threads,
             r.unrec_cps / 1e6,
             r.rec_cps / 1e6,
-            100.0 * r.cost,
+            r.cost.percent(),
             r.unrec_eps / 1e6,
             r.rec_eps / 1e6,
             r.bytes,
@@ -425,7 +469,7 @@ pub fn bench(mut args: BenchArgs) -> Result<Outcome> {
     if let Some(b) = &args.baseline {
         crate::outln!();
         crate::outln!(
-            "Against the baseline {} on one thread (its runs alternating with these; speed-up = median over pairs of its run time / ours):",
+            "Against the baseline {} on one thread (its runs alternating with these; speed-up = median over pairs of its run time / ours, and in brackets the least and the greatest pair's; the columns are medians of each binary's runs, so their ratio can differ from the pairs' median on a busy machine):",
             b.display()
         );
         crate::outln!();
@@ -434,7 +478,7 @@ pub fn bench(mut args: BenchArgs) -> Result<Outcome> {
         for r in &rows {
             let Some(b) = &r.baseline else { continue };
             crate::outln!(
-                "| {}{} | {:.3} | {:.3} | ×{:.3} | {:.3} | {:.3} | ×{:.3} |",
+                "| {}{} | {:.3} | {:.3} | {} | {:.3} | {:.3} | {} |",
                 r.label,
                 if b.same_run {
                     ""
@@ -443,15 +487,18 @@ pub fn bench(mut args: BenchArgs) -> Result<Outcome> {
                 },
                 b.unrec_cps / 1e6,
                 r.unrec_cps / 1e6,
-                b.speedup_unrec,
+                b.speedup_unrec.times(),
                 b.rec_cps / 1e6,
                 r.rec_cps / 1e6,
-                b.speedup_rec
+                b.speedup_rec.times()
             );
         }
     }
     crate::outln!();
-    crate::outln!("Each run (cost = recorded run time / unrecorded run time − 1, per pair):");
+    crate::outln!(
+        "Each run (cost = recorded run time / unrecorded run time − 1, per pair: the median, and \
+         in brackets the least and the greatest):"
+    );
     for case in &cases {
         crate::outln!(
             "  granlog {}",
@@ -494,4 +541,20 @@ pub fn bench(mut args: BenchArgs) -> Result<Outcome> {
         })?;
     }
     Ok(Outcome::Ok)
+}
+
+#[cfg(test)]
+mod spread_tests {
+    use super::Spread;
+
+    #[test]
+    fn a_ratio_shows_its_median_and_the_pairs_range() {
+        let s = Spread::of(vec![1.30, 1.10, 1.45]);
+        assert_eq!(s.median, 1.30);
+        assert_eq!(s.times(), "×1.300 (1.10–1.45)");
+        assert_eq!(Spread::of(vec![1.25]).times(), "×1.250");
+        let cost = Spread::of(vec![0.06, -0.021, 0.304, 0.05]);
+        assert_eq!(cost.percent(), "+5.5 % (−2.1 … +30.4)");
+        assert_eq!(Spread::of(vec![0.044]).percent(), "+4.4 %");
+    }
 }
