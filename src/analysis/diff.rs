@@ -193,7 +193,52 @@ struct HeldPair {
     place: u64,
 }
 
+/// What [`compare_times`] needs of a pair: the options, the pair's description, its
+/// messages' times (A's, B's: log, publish) and the logs' formats.
+type TimesOf<'a> = (
+    &'a DiffOptions,
+    &'a dyn Fn() -> String,
+    ((u64, u64), (u64, u64)),
+    (u64, u64),
+);
+
 impl HeldPair {
+    /// A compared pair with its `difference`; `a_stopped`: whether A's item would be the
+    /// one at its log's stop; `t`: A's and B's times.
+    fn new(
+        (options, what, times, formats): TimesOf<'_>,
+        difference: Option<String>,
+        a_stopped: bool,
+        t: (f64, f64),
+        place: u64,
+    ) -> Self {
+        let mut scratch = DiffReport::default();
+        compare_times(&mut scratch, options, what, times, formats);
+        HeldPair {
+            a_stopped,
+            t: if a_stopped { t } else { (t.1, t.0) },
+            difference,
+            times: scratch.differing_times,
+            place,
+        }
+    }
+
+    /// Counts the pair now, unless it differs and `maybe_at_stop` (outside a
+    /// continuation): then it is held, given back.
+    fn count_unless(
+        self,
+        maybe_at_stop: bool,
+        samples: bool,
+        report: &mut DiffReport,
+    ) -> Option<Self> {
+        if maybe_at_stop && self.difference.is_some() && report.continuation.is_none() {
+            Some(self)
+        } else {
+            self.count(samples, report);
+            None
+        }
+    }
+
     /// Counts the pair as what it is: a difference.
     fn count(self, samples: bool, report: &mut DiffReport) {
         let slot = if samples {
@@ -702,30 +747,14 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                     // One log's end sample against the other's next one, later.
                     let a_stopped = sa.grid == "end" && sb.grid != "end" && sb.t > sa.t;
                     let b_stopped = sb.grid == "end" && sa.grid != "end" && sa.t > sb.t;
-                    if report.continuation.is_none()
-                        && difference.is_some()
-                        && (a_stopped || b_stopped)
-                    {
-                        let mut scratch = DiffReport::default();
-                        compare_times(&mut scratch, options, &what, times, formats);
-                        stop_sample = Some(HeldPair {
-                            a_stopped,
-                            t: if a_stopped {
-                                (sa.t, sb.t)
-                            } else {
-                                (sb.t, sa.t)
-                            },
-                            difference,
-                            times: scratch.differing_times,
-                            place: sample_pairs,
-                        });
-                    } else {
-                        compare_times(&mut report, options, &what, times, formats);
-                        if let Some(what) = difference {
-                            report.differing_samples.0 += 1;
-                            report.differing_samples.1.get_or_insert(what);
-                        }
-                    }
+                    let pair = HeldPair::new(
+                        (options, &what, times, formats),
+                        difference,
+                        a_stopped,
+                        (sa.t, sb.t),
+                        sample_pairs,
+                    );
+                    stop_sample = pair.count_unless(a_stopped || b_stopped, true, &mut report);
                     sample_pairs += 1;
                 }
             }
@@ -788,28 +817,14 @@ pub fn diff_logs(a: &Path, b: &Path, options: &DiffOptions) -> Result<DiffReport
                     // The earlier of two snapshots at different times may be its log's
                     // final one, at its stop: known once its end sample is seen (which
                     // may come later in this pass), and no other pair follows.
-                    let a_stopped = sa.time < sb.time;
-                    if report.continuation.is_none() && difference.is_some() && sa.time != sb.time {
-                        let mut scratch = DiffReport::default();
-                        compare_times(&mut scratch, options, &what, times, formats);
-                        stop_snapshot = Some(HeldPair {
-                            a_stopped,
-                            t: if a_stopped {
-                                (sa.time, sb.time)
-                            } else {
-                                (sb.time, sa.time)
-                            },
-                            difference,
-                            times: scratch.differing_times,
-                            place: snapshot_pairs,
-                        });
-                    } else {
-                        compare_times(&mut report, options, &what, times, formats);
-                        if let Some(what) = difference {
-                            report.differing_snapshots.0 += 1;
-                            report.differing_snapshots.1.get_or_insert(what);
-                        }
-                    }
+                    let pair = HeldPair::new(
+                        (options, &what, times, formats),
+                        difference,
+                        sa.time < sb.time,
+                        (sa.time, sb.time),
+                        snapshot_pairs,
+                    );
+                    stop_snapshot = pair.count_unless(sa.time != sb.time, false, &mut report);
                     snapshot_pairs += 1;
                 }
             }

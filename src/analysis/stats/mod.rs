@@ -228,11 +228,18 @@ pub fn nearest_to_marks(marks: &[f64], cpp: &[f64], tolerance: f64) -> Vec<usize
 
 /// Refuses marks that are not collisions per particle: NaN, infinite or negative.
 pub fn check_marks(marks: &[f64]) -> Result<()> {
-    match marks.iter().find(|m| !(m.is_finite() && **m >= 0.0)) {
-        Some(m) => Err(Error::argument(
-            "marks",
-            format!("must be finite numbers >= 0 (collisions per particle, 2C/N), got {m}"),
-        )),
+    check_finite_at_least_zero(
+        "marks",
+        marks,
+        "must be finite numbers >= 0 (collisions per particle, 2C/N)",
+    )
+}
+
+/// Refuses the option `key`'s `values` unless all are finite and ≥ 0, saying `rule` and
+/// the first value refused.
+fn check_finite_at_least_zero(key: &str, values: &[f64], rule: &str) -> Result<()> {
+    match values.iter().find(|v| !(v.is_finite() && **v >= 0.0)) {
+        Some(v) => Err(Error::argument(key, format!("{rule}, got {v}"))),
         None => Ok(()),
     }
 }
@@ -337,13 +344,7 @@ pub fn state_stats(c: &Config, snap: &Snapshot, options: &StatsOptions) -> Snaps
 
 /// Refuses times that are not finite or negative (`--times`), in one line.
 pub fn check_times(times: &[f64]) -> Result<()> {
-    match times.iter().find(|t| !(t.is_finite() && **t >= 0.0)) {
-        Some(t) => Err(Error::argument(
-            "times",
-            format!("must be finite times >= 0, got {t}"),
-        )),
-        None => Ok(()),
-    }
+    check_finite_at_least_zero("times", times, "must be finite times >= 0")
 }
 
 /// Adds to `stats` (of the log at `path`) the exact states at simulated `times`, each
