@@ -209,6 +209,13 @@ pub fn plan_render(stats: &Stats, options: &RenderOptions) -> Result<Plan> {
                 .into(),
         );
     }
+    let velocity_states = matched.len() + times.len();
+    if velocity_states > MAX_VELOCITY_CURVES {
+        warnings.push(format!(
+            "velocity.png shows {MAX_VELOCITY_CURVES} of the {velocity_states} chosen states, \
+             evenly spread in time (more would hide one another)"
+        ));
+    }
     if !options.frames && pictures.len() > MAX_PICTURES {
         warnings.push(format!(
             "drawing {MAX_PICTURES} of the {} chosen states, evenly spread in time \

@@ -318,7 +318,7 @@ fn a_run_stopped_earlier_agrees_up_to_its_stop() {
         );
         assert!(
             out.contains(&format!("{shorter} stopped earlier: {items}"))
-                && out.contains("which went on: not compared"),
+                && out.contains("which it takes at its stop, "),
             "{a} {b}: {out}"
         );
         assert!(

@@ -290,6 +290,25 @@ fn states_at_times_join_the_velocity_and_clustering_plots() {
         .collect();
     let (velocity_many, _) = render("many", &["--times", &times.join(",")]);
     assert_eq!(curves(&velocity_many), 6);
+    // And a warning says so.
+    let o = granlog_ok(
+        &dir,
+        &[
+            "render",
+            "r.mcap",
+            "--out",
+            "many",
+            "--size",
+            "300",
+            "--times",
+            &times.join(","),
+        ],
+    );
+    let warned = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        warned.contains("velocity.png shows 6 of the 8 chosen states"),
+        "{warned}"
+    );
 }
 
 #[test]

@@ -251,11 +251,11 @@ fn render_report(r: &DiffReport) -> String {
         let other = if s.log == "A" { "B" } else { "A" };
         let _ = writeln!(
             o,
-            "{} stopped earlier: {}, taken at its stop, {} no counterpart in {other}, which went \
-             on: not compared",
+            "{} stopped earlier: {}, which it takes at its stop, {} not compared: {other} went \
+             on past them",
             s.log,
             items.join(" and "),
-            if items.len() == 1 { "has" } else { "have" }
+            if items.len() == 1 { "is" } else { "are" }
         );
     }
     if let (n, Some(first)) = &r.differing_times {

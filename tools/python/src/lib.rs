@@ -247,8 +247,17 @@ fn stats(
             "bins_per_decade: must lie in [1, 1000], got {bins_per_decade}"
         )));
     }
-    granlog::analysis::stats::check_times(&times)
-        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    // Said with the argument's Python name, not the command's flag.
+    let named = |python: &'static str| {
+        move |e: Error| match e {
+            Error::Argument { message, .. } => {
+                PyValueError::new_err(format!("{python}: {message}"))
+            }
+            e => py_err(e),
+        }
+    };
+    granlog::analysis::stats::check_times(&times).map_err(named("times"))?;
+    granlog::analysis::stats::check_marks(&marks_cpp).map_err(named("marks_cpp"))?;
     let options = StatsOptions {
         bins_per_decade,
         marks_cpp: marks_cpp.clone(),

@@ -193,8 +193,19 @@ def test_arguments_are_checked_as_the_command_checks_them(cli, full):
     with pytest.raises(granlog.LogError, match="no snapshot near"):
         log.stats(marks_cpp=(500,))
     assert len(log.stats(marks_cpp=(20,))["snapshots"]) == 1
-    with pytest.raises(ValueError, match="times"):
+    with pytest.raises(ValueError, match="^times: must be finite times >= 0, got -1"):
         log.stats(times=(-1.0,))
+    with pytest.raises(ValueError, match="^marks_cpp: must be finite numbers >= 0"):
+        log.stats(marks_cpp=(-50,))
+    for bad in ("100", ["100"], [True]):
+        with pytest.raises(TypeError, match="times"):
+            log.stats(times=bad)
+    with pytest.raises(TypeError, match="marks_cpp"):
+        log.stats(marks_cpp=["50"])
+    with pytest.raises(ValueError, match="bins_per_decade"):
+        log.stats(bins_per_decade=-1)
+    with pytest.raises(TypeError, match="bins_per_decade"):
+        log.stats(bins_per_decade=2.5)
     with pytest.raises(TypeError, match="number"):
         log.state_at("5")
     with pytest.raises(IndexError, match="snapshot -6 of 5"):

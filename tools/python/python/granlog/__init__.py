@@ -46,6 +46,18 @@ def _time(t, name: str, default: Optional[float] = None) -> float:
     return t
 
 
+def _numbers(values, name: str) -> list:
+    """A list of numbers for `name` (a sequence; text, booleans and NaN refused)."""
+    if isinstance(values, (str, bytes)):
+        raise TypeError(f"{name}: must be a sequence of numbers, got {values!r}")
+    out = []
+    for v in values:
+        if isinstance(v, (str, bytes, bool, np.bool_)):
+            raise TypeError(f"{name}: must be numbers, got {v!r}")
+        out.append(_time(v, name))
+    return out
+
+
 class State:
     """The state of all N disks at one time: `t`, `collisions` (before it), and numpy
     arrays `x`, `y` (at t, wrapped into [0, L)), `vx`, `vy`, the engine's reference
@@ -206,12 +218,16 @@ class Log:
         (unless `times` are given). `times` adds a row for the exact state at each
         simulated time, rebuilt from the log, as `granlog stats --times` (its `index`
         is NaN: not a recorded snapshot)."""
+        if isinstance(bins_per_decade, bool) or not isinstance(bins_per_decade, (int, np.integer)):
+            raise TypeError(f"bins_per_decade: must be a whole number, got {bins_per_decade!r}")
+        if not 1 <= bins_per_decade <= 1000:
+            raise ValueError(f"bins_per_decade: must lie in [1, 1000], got {bins_per_decade}")
         s = json.loads(
             _granlog.stats(
                 self.path,
                 int(bins_per_decade),
-                [float(m) for m in marks_cpp],
-                [_time(t, "times") for t in times],
+                _numbers(marks_cpp, "marks_cpp"),
+                _numbers(times, "times"),
             )
         )
         out: Dict[str, object] = {}
