@@ -1557,14 +1557,14 @@ fn draw_states(
     canvas: &mut Canvas,
 ) -> Result<Vec<SnapshotStats>> {
     let mut rebuilt = Vec::new();
+    let options = crate::analysis::stats::StatsOptions::default();
     for (k, picture) in plan.pictures.iter().enumerate() {
         if let Source::Time(t) = picture.source {
             let (_, snap) = crate::analysis::replay::state_at(path, t)?;
             canvas.draw(k, picture, &snap)?;
-            let options = crate::analysis::stats::StatsOptions::default();
-            let mut at = crate::analysis::stats::state_stats(config, &snap, &options);
-            at.index = None; // rebuilt, not a recorded snapshot
-            rebuilt.push(at);
+            rebuilt.push(crate::analysis::stats::rebuilt_state_stats(
+                config, &snap, &options,
+            ));
         }
     }
     Ok(rebuilt)

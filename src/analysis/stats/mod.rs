@@ -347,6 +347,15 @@ pub fn check_times(times: &[f64]) -> Result<()> {
     check_finite_at_least_zero("times", times, "must be finite times >= 0")
 }
 
+/// [`state_stats`] of a state rebuilt from the log at a chosen time: without an index, as
+/// it is no recorded snapshot.
+pub fn rebuilt_state_stats(c: &Config, state: &Snapshot, options: &StatsOptions) -> SnapshotStats {
+    SnapshotStats {
+        index: None,
+        ..state_stats(c, state, options)
+    }
+}
+
 /// Adds to `stats` (of the log at `path`) the exact states at simulated `times`, each
 /// rebuilt from the log ([`crate::analysis::replay::state_at`]: the last snapshot before
 /// it, then the collision records up to it) and listed with the snapshots in time order,
@@ -361,9 +370,9 @@ pub fn add_states_at(
     check_times(times)?;
     for &t in times {
         let (config, state) = crate::analysis::replay::state_at(path, t)?;
-        let mut at = state_stats(&config, &state, options);
-        at.index = None; // rebuilt, not a recorded snapshot
-        stats.snapshots.push(at);
+        stats
+            .snapshots
+            .push(rebuilt_state_stats(&config, &state, options));
     }
     stats.snapshots.sort_by(|a, b| a.t.total_cmp(&b.t));
     Ok(())
